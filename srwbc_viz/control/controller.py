@@ -1,0 +1,514 @@
+r"""The singularity-robust prioritized whole-body tracking and interaction controller.
+
+Usage from your own loop::
+
+    ctrl = Controller(pin_model, [PlatformPoseTask(...), TranslationTask(...), ..., PostureTask(...)])
+    ctrl.set_reference("right_tcp_position", position=p, velocity=v, acceleration=a)
+    tau, diag = ctrl.step(q, dq, t, f_ext={"right_tcp_position": f}, tau_ext=tau_ext)
+
+``step`` evaluates the Pinocchio terms, the per-level decomposition (8), (13), (17), (18a)–(18b)
+and the control law (21)–(24), (30) (see :mod:`srwbc_viz.control.kernel`), and returns the torque
+with a typed diagnostics record. Tasks without a reference hold the pose of their first step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from srwbc_viz.control import kernel
+from srwbc_viz.control.dynamics import RobotDynamics
+from srwbc_viz.control.tasks import FrameTask, PostureTask, Task, make_task
+from srwbc_viz.errors import InvalidTask, SrwbcError
+
+__all__ = [
+    "TRANSITION_MODES",
+    "Controller",
+    "ControllerParams",
+    "Decomposition",
+    "LevelDiagnostics",
+    "StepDiagnostics",
+    "StepResult",
+]
+
+TRANSITION_MODES = {"smooth": kernel.SMOOTH, "hard": kernel.HARD, "dls": kernel.DLS}
+_EXACT_MU_STEP = 1e-6  # [s] central-difference step along q̇ for mu_mode = "exact"
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    r"""Controller-wide parameters.
+
+    Attributes:
+        dt: Nominal control period [s] (the numerical derivative uses the actual time between steps).
+        transition: "smooth" (17), "hard" (step truncation at δ) or "dls" (damped least squares).
+        disable_factor: δ of a disabled task is multiplied by this (the paper: 50).
+        fade_time: Duration of the δ ramp on enable/disable [s] (0: immediate).
+        null_space_compliance: Use (30) for the last level (an n-DOF posture task).
+        mu_mode: "numeric" (rate-limited backward difference of J̄^#) or "exact" (central difference
+            along q̇: two extra decompositions per step; for validation and offline runs).
+        mu_rate_limit: Slew-rate limit on each entry of the numerical d/dt J̄^# [1/s²] (Remark 2).
+    """
+
+    dt: float = 0.001
+    transition: str = "smooth"
+    disable_factor: float = 50.0
+    fade_time: float = 1.0
+    null_space_compliance: bool = False
+    mu_mode: str = "numeric"
+    mu_rate_limit: float = 200.0
+
+    def __post_init__(self):
+        if self.transition not in TRANSITION_MODES:
+            raise SrwbcError(f"transition must be one of {', '.join(TRANSITION_MODES)}, got {self.transition!r}")
+        if self.mu_mode not in ("numeric", "exact"):
+            raise SrwbcError(f"mu_mode must be 'numeric' or 'exact', got {self.mu_mode!r}")
+        if not (self.dt > 0 and self.disable_factor > 1 and self.fade_time >= 0 and self.mu_rate_limit > 0):
+            raise SrwbcError("need dt > 0, disable_factor > 1, fade_time >= 0, mu_rate_limit > 0")
+
+
+class Decomposition:
+    r"""One evaluation of the per-level decomposition, with per-level accessors (copies).
+
+    Level i (0-based) of the stacked arrays is ``off[i]:off[i+1]``; see :mod:`kernel`.
+    """
+
+    def __init__(self, off, J, M, L, Jbar, Jsh, Ublk, sig, act, V, rank):
+        self.off, self.J, self.M, self.L = off, J, M, L
+        self.Jbar_all, self.Jsharp_all, self.Ublk, self.sig, self.act, self.V_all, self.rank = (
+            Jbar, Jsh, Ublk, sig, act, V, rank)
+
+    @property
+    def levels(self) -> int:
+        return len(self.off) - 1
+
+    def _s(self, i: int) -> slice:
+        return slice(self.off[i], self.off[i + 1])
+
+    def Jbar(self, i: int) -> np.ndarray:
+        """Shaped prioritized Jacobian J̄ᵢ (18a)."""
+        return self.Jbar_all[self._s(i)]
+
+    def Jsharp(self, i: int) -> np.ndarray:
+        """Shaped WGI J̄ᵢ^# (18a)."""
+        return self.Jsharp_all[:, self._s(i)]
+
+    def task_jacobian(self, i: int) -> np.ndarray:
+        return self.J[self._s(i)]
+
+    def sigma(self, i: int) -> np.ndarray:
+        return self.sig[self._s(i)]
+
+    def activation(self, i: int) -> np.ndarray:
+        return self.act[self._s(i)]
+
+    def U(self, i: int) -> np.ndarray:
+        s = self._s(i)
+        return self.Ublk[s, s][:, : self.rank[i]]
+
+    def V(self, i: int) -> np.ndarray:
+        return self.V_all[:, self._s(i)][:, : self.rank[i]]
+
+    def Lambda(self, i: int) -> np.ndarray:
+        """Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A²Σ⁻² Uᵢᵀ ((13) with the shaped matrices)."""
+        U, s, a = self.U(i), self.sigma(i)[: self.rank[i]], self.activation(i)[: self.rank[i]]
+        return (U * (a * a / (s * s))) @ U.T
+
+    def Lambda_pinv(self, i: int) -> np.ndarray:
+        """Λᵢ^# = J̄ᵢ M⁻¹ J̄ᵢᵀ = Uᵢ A²Σ² Uᵢᵀ."""
+        U, s, a = self.U(i), self.sigma(i)[: self.rank[i]], self.activation(i)[: self.rank[i]]
+        return (U * (a * a * s * s)) @ U.T
+
+    def N(self, i: int) -> np.ndarray:
+        """Nᵢ = I − Σ_{j≤i} L Vⱼ Aⱼ Vⱼᵀ L⁻¹ (18b); N(-1) = N₀ = I."""
+        n = self.L.shape[0]
+        P = np.eye(n)
+        for j in range(i + 1):
+            V, a = self.V(j), self.activation(j)[: self.rank[j]]
+            P -= (V * a) @ V.T
+        return self.L @ P @ np.linalg.inv(self.L)
+
+
+@dataclass(frozen=True)
+class LevelDiagnostics:
+    r"""One priority level after a step.
+
+    Attributes:
+        name, kind, dim: The task.
+        enabled: Whether the task is enabled (its δ may still be fading).
+        sigma: Singular values σᵢ,ₖ of (8), descending, 0 beyond the rank.
+        activation: aᵢ(σᵢ,ₖ) (17).
+        rank: Numerical rank of J̄ᵢ (σ > 1e-6 σ_max).
+        threshold: Effective δᵢ (after enable/disable fading).
+        width: Effective hᵢ.
+        reflected_inertia_max: Largest eigenvalue 1/σ² of Λᵢ without truncation, over the rank
+            [kg or kg m²] (inf when rank is 0).
+        reflected_inertia_limit: 1/δᵢ², what the threshold allows.
+        error: Task error x̃ᵢ.
+    """
+
+    name: str
+    kind: str
+    dim: int
+    enabled: bool
+    sigma: np.ndarray
+    activation: np.ndarray
+    rank: int
+    threshold: float
+    width: float
+    reflected_inertia_max: float
+    reflected_inertia_limit: float
+    error: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepDiagnostics:
+    """Everything a GUI, a log or a test reads after a step; arrays are stacked over levels."""
+
+    t: float
+    task_names: tuple[str, ...]
+    kinds: tuple[str, ...]
+    offsets: np.ndarray
+    enabled: np.ndarray
+    sigma: np.ndarray
+    activation: np.ndarray
+    rank: np.ndarray
+    threshold: np.ndarray
+    width: np.ndarray
+    error: np.ndarray
+    error_dot: np.ndarray
+    task_force: np.ndarray = field(repr=False)
+
+    @property
+    def reflected_inertia_limit(self) -> np.ndarray:
+        return 1.0 / self.threshold**2
+
+    @property
+    def reflected_inertia_max(self) -> np.ndarray:
+        out = np.full(len(self.task_names), math.inf)
+        for i in range(len(self.task_names)):
+            if self.rank[i] > 0:
+                out[i] = 1.0 / self.sigma[self.offsets[i] + self.rank[i] - 1] ** 2
+        return out
+
+    def level(self, i: int) -> LevelDiagnostics:
+        s = slice(self.offsets[i], self.offsets[i + 1])
+        return LevelDiagnostics(
+            self.task_names[i], self.kinds[i], s.stop - s.start, bool(self.enabled[i]), self.sigma[s],
+            self.activation[s], int(self.rank[i]), float(self.threshold[i]), float(self.width[i]),
+            float(self.reflected_inertia_max[i]), float(self.reflected_inertia_limit[i]), self.error[s])
+
+    @property
+    def levels(self) -> tuple[LevelDiagnostics, ...]:
+        return tuple(self.level(i) for i in range(len(self.task_names)))
+
+
+class StepResult(NamedTuple):
+    tau: np.ndarray
+    diagnostics: StepDiagnostics
+
+
+def _smoothstep(u: float) -> float:
+    """C² ramp 0 → 1 on [0, 1] (same quintic as (17))."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+class Controller:
+    r"""The controller of the paper on any fixed-base Pinocchio model with revolute/prismatic joints.
+
+    Args:
+        model: Pinocchio model; set ``model.armature`` to the rotor inertias the plant has.
+        tasks: The hierarchy, highest priority first.
+        params: Controller-wide parameters.
+    """
+
+    def __init__(self, model: pin.Model, tasks: Sequence[Task], params: ControllerParams | None = None):
+        self.params = params or ControllerParams()
+        self.model = model
+        self.tasks = tuple(tasks)
+        if not self.tasks:
+            raise InvalidTask("the hierarchy needs at least one task")
+        names = [t.name for t in self.tasks]
+        if len(set(names)) != len(names):
+            raise InvalidTask(f"task names must be unique, got {names}")
+        frames = list(dict.fromkeys(t.frame for t in self.tasks if isinstance(t, FrameTask)))
+        self.dyn = RobotDynamics(model, frames)
+        self._aux = RobotDynamics(model, frames)  # for decompositions at other configurations
+        slots = {f: k for k, f in enumerate(frames)}
+        for t in self.tasks:
+            t.bind(model, slots)
+        self.n = model.nv
+        self.task_names = tuple(names)
+        self.kinds = tuple(t.kind for t in self.tasks)
+        self.offsets = np.concatenate([[0], np.cumsum([t.dim for t in self.tasks])]).astype(np.int64)
+        self._by_name = {t.name: i for i, t in enumerate(self.tasks)}
+        if self.params.null_space_compliance:
+            last = self.tasks[-1]
+            if not (isinstance(last, PostureTask) and last.covers_all_joints):
+                raise InvalidTask("null-space compliance (30) needs an n-DOF posture task on the lowest level")
+        self._alloc()
+        self._mode = TRANSITION_MODES[self.params.transition]
+        r = len(self.tasks)
+        self._fade_s = np.array([0.0 if t.enabled else 1.0 for t in self.tasks])
+        self._fade_from = self._fade_s.copy()
+        self._fade_to = self._fade_s.copy()
+        self._fade_t0 = np.full(r, math.nan)
+        self._update_thresholds(0.0)
+        self._t_prev: float | None = None
+
+    @classmethod
+    def from_config(cls, model: pin.Model, config) -> Controller:
+        """Build from a :class:`srwbc_viz.config.ControllerConfig` (or anything with its attributes)."""
+        tasks = []
+        for tc in config.tasks:
+            common = dict(name=tc.name, stiffness=list(tc.stiffness), damping=list(tc.damping),
+                          max_reflected_inertia=tc.max_reflected_inertia,
+                          activation_width_ratio=tc.activation_width_ratio,
+                          impedance_only=tc.impedance_only, enabled=tc.enabled)
+            if tc.kind == "posture":
+                tasks.append(make_task("posture", joints=list(tc.joints), **common))
+            else:
+                tasks.append(make_task(tc.kind, frame=tc.frame, **common))
+        params = ControllerParams(dt=config.dt, transition=config.transition, disable_factor=config.disable_factor,
+                                  fade_time=config.fade_time, null_space_compliance=config.null_space_compliance,
+                                  mu_mode=config.mu_mode, mu_rate_limit=config.mu_rate_limit)
+        return cls(model, tasks, params)
+
+    # ------------------------------------------------------------------------------------ buffers
+    def _alloc(self) -> None:
+        n, msum, r = self.n, int(self.offsets[-1]), len(self.tasks)
+        self.msum = msum
+        self._J = np.zeros((msum, n))
+        self._Jdot = np.zeros((msum, n))
+        self._xerr = np.zeros(msum)
+        self._xd_des = np.zeros(msum)
+        self._xdd_des = np.zeros(msum)
+        self._Kbar = np.zeros((msum, msum))
+        self._Dbar = np.zeros((msum, msum))
+        self._views = []
+        for i, t in enumerate(self.tasks):
+            s = slice(self.offsets[i], self.offsets[i + 1])
+            self._views.append((self._J[s], self._Jdot[s], self._xerr[s]))
+            self._Kbar[s, s] = t.stiffness
+            self._Dbar[s, s] = t.damping
+            if isinstance(t, PostureTask):  # constant Jacobian: fill once
+                t.jacobian(None, self._J[s])
+        self._variable = [i for i, t in enumerate(self.tasks) if not isinstance(t, PostureTask)]
+        self._ff_on = np.array([not t.impedance_only for t in self.tasks])
+        self._dyn_on = self._ff_on.copy()
+        self._delta = np.zeros(r)
+        self._width = np.zeros(r)
+        self._L = np.zeros((n, n))
+        self._Linv = np.zeros((n, n))
+        self._Jbar = np.zeros((msum, n))
+        self._Jsh = np.zeros((n, msum))
+        self._Jsh_prev = np.zeros((n, msum))
+        self._Jsh_dot = np.zeros((n, msum))
+        self._Ublk = np.zeros((msum, msum))
+        self._sig = np.zeros(msum)
+        self._act = np.zeros(msum)
+        self._V = np.zeros((n, msum))
+        self._rank = np.zeros(r, dtype=np.int64)
+        self._tau = np.zeros(n)
+        self._F = np.zeros(msum)
+        self._zeros_m = np.zeros(msum)
+        self._zeros_n = np.zeros(n)
+
+    # ------------------------------------------------------------------------------------ commands
+    def index(self, task: str | int) -> int:
+        if isinstance(task, int | np.integer):
+            if not 0 <= task < len(self.tasks):
+                raise InvalidTask(f"task index {task} out of range 0..{len(self.tasks) - 1}")
+            return int(task)
+        try:
+            return self._by_name[task]
+        except KeyError:
+            raise InvalidTask(f"unknown task {task!r}; tasks: {', '.join(self.task_names)}") from None
+
+    def task(self, task: str | int) -> Task:
+        return self.tasks[self.index(task)]
+
+    def set_reference(self, task: str | int, position, velocity=None, acceleration=None) -> None:
+        """Set x_des, ẋ_des, ẍ_des of a task (velocity and acceleration default to zero)."""
+        i = self.index(task)
+        t = self.tasks[i]
+        t.reference = t.make_reference(position, velocity, acceleration)
+        s = slice(self.offsets[i], self.offsets[i + 1])
+        self._xd_des[s] = t.reference.velocity
+        self._xdd_des[s] = t.reference.acceleration
+
+    def set_enabled(self, task: str | int, enabled: bool) -> None:
+        """Enable or disable a task by fading its threshold (δ ↔ δ·disable_factor) over fade_time.
+
+        The hierarchy is unchanged; a disabled task's directions pass to the lower levels.
+        """
+        i = self.index(task)
+        self.tasks[i].enabled = bool(enabled)
+        self._fade_from[i] = self._fade_s[i]
+        self._fade_to[i] = 0.0 if enabled else 1.0
+        self._fade_t0[i] = math.nan  # starts at the next step
+
+    def set_max_reflected_inertia(self, task: str | int, value: float) -> None:
+        """Threshold in physical units: δ = 1/sqrt(value) [kg or kg m²]."""
+        t = self.task(task)
+        if not (value > 0 and math.isfinite(value)):
+            raise InvalidTask(f"max_reflected_inertia must be > 0, got {value}")
+        t.max_reflected_inertia = float(value)
+
+    def set_activation_width_ratio(self, task: str | int, ratio: float) -> None:
+        """h/δ of the activation (17), 0 < ratio < 1."""
+        if not 0 < ratio < 1:
+            raise InvalidTask(f"activation_width_ratio must be in (0, 1), got {ratio}")
+        self.task(task).activation_width_ratio = float(ratio)
+
+    def set_gains(self, task: str | int, stiffness=None, damping=None) -> None:
+        """Replace K̄ᵢ and/or D̄ᵢ (m numbers or an m×m matrix)."""
+        i = self.index(task)
+        t = self.tasks[i]
+        s = slice(self.offsets[i], self.offsets[i + 1])
+        if stiffness is not None:
+            t.stiffness = t._gain_matrix(stiffness, "stiffness")
+            self._Kbar[s, s] = t.stiffness
+        if damping is not None:
+            t.damping = t._gain_matrix(damping, "damping")
+            self._Dbar[s, s] = t.damping
+
+    def set_transition(self, mode: str) -> None:
+        """Switch between "smooth", "hard" and "dls" while running."""
+        if mode not in TRANSITION_MODES:
+            raise SrwbcError(f"transition must be one of {', '.join(TRANSITION_MODES)}, got {mode!r}")
+        self._mode = TRANSITION_MODES[mode]
+        self.params = replace(self.params, transition=mode)
+
+    def set_null_space_compliance(self, on: bool) -> None:
+        if on and not (isinstance(self.tasks[-1], PostureTask) and self.tasks[-1].covers_all_joints):
+            raise InvalidTask("null-space compliance (30) needs an n-DOF posture task on the lowest level")
+        self.params = replace(self.params, null_space_compliance=bool(on))
+
+    def reset(self) -> None:
+        """Forget the history (numerical derivative) and finish any fading immediately."""
+        self._t_prev = None
+        self._fade_s[:] = self._fade_to
+        self._fade_from[:] = self._fade_to
+        self._fade_t0[:] = -math.inf
+
+    # ------------------------------------------------------------------------------------ stepping
+    def _update_thresholds(self, t: float) -> None:
+        T = self.params.fade_time
+        for i, task in enumerate(self.tasks):
+            if self._fade_s[i] != self._fade_to[i]:
+                if math.isnan(self._fade_t0[i]):
+                    self._fade_t0[i] = t
+                u = 1.0 if T <= 0 else (t - self._fade_t0[i]) / T
+                s = self._fade_from[i] + (self._fade_to[i] - self._fade_from[i]) * _smoothstep(u)
+                self._fade_s[i] = self._fade_to[i] if u >= 1.0 else s
+            delta = task.threshold * self.params.disable_factor ** self._fade_s[i]
+            self._delta[i] = delta
+            self._width[i] = task.activation_width_ratio * delta
+
+    def _fill(self, dyn: RobotDynamics, q: np.ndarray, J: np.ndarray, with_dot: bool) -> None:
+        for i in self._variable:
+            t = self.tasks[i]
+            s = slice(self.offsets[i], self.offsets[i + 1])
+            t.jacobian(dyn, J[s])
+            if with_dot:
+                t.jacobian_dot(dyn, self._Jdot[s])
+
+    def step(self, q, dq, t: float, f_ext=None, tau_ext=None) -> StepResult:
+        r"""One control step: τ of (21) at state (q, q̇) and time t [s].
+
+        Args:
+            q, dq: Joint positions and velocities (n,).
+            t: Time [s]; drives the enable/disable fades and the numerical derivative.
+            f_ext: External forces collocated to the tasks, F^ext_ẋᵢ (Assumption 3): a stacked
+                (Σm,) array or a mapping task name → (mᵢ,). World axes; for rotation tasks the
+                torque, for platform tasks (Fx, Fy, Tz). With null-space compliance the last level's
+                entry is replaced by (30).
+            tau_ext: External joint torques τ^ext (n,) (e.g. Σ Jᵀ wrench over all contacts).
+        """
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        if q.shape != (self.n,) or dq.shape != (self.n,):
+            raise SrwbcError(f"q and dq must have shape ({self.n},), got {q.shape} and {dq.shape}")
+        dyn = self.dyn
+        dyn.update(q, dq)
+        self._fill(dyn, q, self._J, with_dot=True)
+        for i, task in enumerate(self.tasks):
+            if task.reference is None:
+                self.set_reference(i, task.current(dyn, q))
+            task.error(dyn, q, self._views[i][2])
+        self._update_thresholds(t)
+        kernel.decompose(dyn.M, self._J, self.offsets, self._delta, self._width, self._mode, self._L,
+                         self._Linv, self._Jbar, self._Jsh, self._Ublk, self._sig, self._act, self._V,
+                         self._rank)
+        if self.params.mu_mode == "exact":
+            self._Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
+        else:
+            dt = (t - self._t_prev) if self._t_prev is not None else 0.0
+            history = 0.0 < dt <= 10.0 * self.params.dt
+            kernel.differentiate_jsharp(self._Jsh, self._Jsh_prev, self._Jsh_dot, dt if history else 1.0,
+                                        self.params.mu_rate_limit, history)
+        self._t_prev = t
+        fx = self._stack_fext(f_ext)
+        tx = self._zeros_n if tau_ext is None else np.asarray(tau_ext, dtype=float)
+        kernel.control_law(dyn.M, dyn.C, dyn.g, self._J, self._Jdot, self.offsets, self._Jbar, self._Jsh,
+                           self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
+                           self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
+                           self.params.null_space_compliance, self._tau, self._F)
+        diag = StepDiagnostics(
+            t, self.task_names, self.kinds, self.offsets,
+            np.array([task.enabled for task in self.tasks]), self._sig.copy(), self._act.copy(),
+            self._rank.copy(), self._delta.copy(), self._width.copy(), self._xerr.copy(),
+            self._J @ dq - self._xd_des, self._F.copy())
+        return StepResult(self._tau.copy(), diag)
+
+    def _stack_fext(self, f_ext) -> np.ndarray:
+        if f_ext is None:
+            return self._zeros_m
+        if isinstance(f_ext, Mapping):
+            out = np.zeros(self.msum)
+            for name, value in f_ext.items():
+                i = self.index(name)
+                out[self.offsets[i]:self.offsets[i + 1]] = value
+            return out
+        arr = np.asarray(f_ext, dtype=float)
+        if arr.shape != (self.msum,):
+            raise SrwbcError(f"f_ext must have shape ({self.msum},) or be a mapping task -> force")
+        return arr
+
+    # ---------------------------------------------------------------------------- introspection
+    def decomposition(self) -> Decomposition:
+        """The decomposition of the last step (copies)."""
+        return Decomposition(self.offsets, self._J.copy(), self.dyn.M.copy(), self._L.copy(), self._Jbar.copy(),
+                             self._Jsh.copy(), self._Ublk.copy(), self._sig.copy(), self._act.copy(),
+                             self._V.copy(), self._rank.copy())
+
+    def decompose_at(self, q) -> Decomposition:
+        """The decomposition at configuration q with the current thresholds (does not touch the state)."""
+        q = np.asarray(q, dtype=float)
+        aux = self._aux
+        aux.update_position(q)
+        J = self._J.copy()
+        self._fill(aux, q, J, with_dot=False)
+        n, msum, r = self.n, self.msum, len(self.tasks)
+        out = dict(L=np.zeros((n, n)), Linv=np.zeros((n, n)), Jbar=np.zeros((msum, n)), Jsh=np.zeros((n, msum)),
+                   Ublk=np.zeros((msum, msum)), sig=np.zeros(msum), act=np.zeros(msum), V=np.zeros((n, msum)),
+                   rank=np.zeros(r, dtype=np.int64))
+        kernel.decompose(aux.M, J, self.offsets, self._delta, self._width, self._mode, out["L"], out["Linv"],
+                         out["Jbar"], out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"])
+        return Decomposition(self.offsets, J, aux.M.copy(), out["L"], out["Jbar"], out["Jsh"], out["Ublk"],
+                             out["sig"], out["act"], out["V"], out["rank"])
+
+    def jsharp_derivative_exact(self, q, dq, h: float = _EXACT_MU_STEP) -> np.ndarray:
+        r"""d/dt J̄^# along q̇ by central differences of the decomposition (thresholds held fixed)."""
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        plus = self.decompose_at(q + h * dq).Jsharp_all
+        minus = self.decompose_at(q - h * dq).Jsharp_all
+        return (plus - minus) / (2.0 * h)

@@ -1,0 +1,81 @@
+r"""Pinocchio terms of the robot dynamics (1) and the task frames' kinematics at one state."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from srwbc_viz.errors import InvalidTask
+
+__all__ = ["RobotDynamics"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class RobotDynamics:
+    r"""Owns a Pinocchio model and data; one :meth:`update` per control step.
+
+    After ``update(q, q̇)``:
+      * ``M`` (n, n): inertia matrix, armature included (``model.armature``).
+      * ``C`` (n, n): Coriolis/centrifugal matrix with Ṁ = C + Cᵀ (Pinocchio's passivity-consistent
+        ``computeCoriolisMatrix``); μ of (12b) relies on this.
+      * ``g`` (n,): generalized gravity.
+      * ``J6[k]``, ``dJ6[k]`` (6, n): Jacobian of frame k and its time derivative, both in the
+        LOCAL_WORLD_ALIGNED convention (origin velocity and angular velocity in world axes), so that
+        ẍ = J q̈ + J̇ q̇ for the frame's origin position and angular velocity.
+      * ``R[k]`` (3, 3), ``p[k]`` (3,): frame rotation and position in the world (T_world_frame).
+
+    Arrays are reused between updates; copy what you keep.
+    """
+
+    def __init__(self, model: pin.Model, frame_names: Sequence[str]):
+        if model.nq != model.nv:
+            raise InvalidTask(f"model has nq = {model.nq} != nv = {model.nv}; only revolute and prismatic "
+                              "joints are supported (give continuous joints limits)")
+        self.model = model
+        self.data = model.createData()
+        self.n = model.nv
+        self.frame_names = tuple(frame_names)
+        self.frame_ids = []
+        for name in self.frame_names:
+            if not model.existFrame(name):
+                frames = ", ".join(f.name for f in model.frames)
+                raise InvalidTask(f"frame {name!r} is not in the model; frames: {frames}")
+            self.frame_ids.append(model.getFrameId(name))
+        nf = len(self.frame_ids)
+        self.M = np.zeros((self.n, self.n))
+        self.C = np.zeros((self.n, self.n))
+        self.g = np.zeros(self.n)
+        self.J6 = np.zeros((nf, 6, self.n))
+        self.dJ6 = np.zeros((nf, 6, self.n))
+        self.R = np.zeros((nf, 3, 3))
+        self.p = np.zeros((nf, 3))
+
+    def update(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """All terms at (q, q̇)."""
+        model, data = self.model, self.data
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        self._frames(with_dot=True)
+        self.M[:] = pin.crba(model, data, q)
+        self.C[:] = pin.computeCoriolisMatrix(model, data, q, dq)
+        self.g[:] = pin.computeGeneralizedGravity(model, data, q)
+
+    def update_position(self, q: np.ndarray) -> None:
+        """Only M, frame poses and Jacobians at q (what the decomposition (8)–(18) needs)."""
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        self._frames(with_dot=False)
+        self.M[:] = pin.crba(model, data, q)
+
+    def _frames(self, with_dot: bool) -> None:
+        model, data = self.model, self.data
+        pin.updateFramePlacements(model, data)
+        for k, fid in enumerate(self.frame_ids):
+            self.J6[k] = pin.getFrameJacobian(model, data, fid, _LWA)
+            if with_dot:
+                self.dJ6[k] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
+            placement = data.oMf[fid]
+            self.R[k] = placement.rotation
+            self.p[k] = placement.translation

@@ -1,0 +1,634 @@
+r"""The controller's per-step numerics as a few fused, compiled functions (numba).
+
+Why compiled: the method is ~0.1 MFLOP a step, but a NumPy transcription makes ~200 small calls
+(one 3×20 SVD alone is ~25 µs of call overhead) and takes ~1.4 ms. Here each step is three calls.
+
+Notation (the paper's): M = L Lᵀ (Cholesky), Ĵᵢ := J̄ᵢ L⁻ᵀ, and Pᵢ := L⁻¹ Nᵢ L, so that the
+recursion (18b) Nᵢ = Nᵢ₋₁ − L Vᵢ Aᵢ Vᵢᵀ L⁻¹ reads Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (P₀ = I) and the prioritized
+Jacobian J̄ᵢ = Jᵢ Nᵢ₋₁ᵀ gives Ĵᵢ = (Jᵢ L⁻ᵀ) Pᵢ₋₁. The SVD (8) Ĵᵢ = Uᵢ Σᵢ Vᵢᵀ is computed from the
+eigen-decomposition of a Gram matrix (cyclic Jacobi; exact to ~1e-8 σ_max, far below any threshold).
+When every activation so far is exactly 0 or 1, Pᵢ₋₁ is the orthogonal projector onto the complement
+of the active V columns, and a level larger than that complement (the posture level) is decomposed
+in it: a d×d problem with d = n − (active dimensions above) instead of mᵢ×mᵢ.
+
+Level data is stored stacked, level i in rows/columns off[i]:off[i+1] ("its block"):
+  sig, act (Σm,)       σᵢ,ₖ descending and aᵢ(σᵢ,ₖ) (17); zero where k ≥ rank
+  Ublk (Σm, Σm)        Uᵢ in the diagonal block of level i
+  V (n, Σm)            Vᵢ in the block's columns
+  Jbar (Σm, n)         shaped J̄ᵢ = Uᵢ Aᵢ Σᵢ Vᵢᵀ Lᵀ (18a)
+  Jsh (n, Σm)          shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)
+Every level matrix of the control law is Uᵢ f(Σ, A) Uᵢᵀ and is applied to vectors in that form:
+  Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A² Σ⁻² Uᵢᵀ,   Λᵢ^# = J̄ᵢ M⁻¹ J̄ᵢᵀ = Uᵢ A² Σ² Uᵢᵀ   ((13) with the shaped
+  matrices), ΛᵢΛᵢ^# = Uᵢ A⁴ Uᵢᵀ, (J̄ᵢ J̄ᵢ^#)ᵀ = Uᵢ A² Uᵢᵀ. For A ∈ {0, 1} these are the paper's.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+__all__ = [
+    "DLS",
+    "HARD",
+    "SMOOTH",
+    "activation",
+    "apply_B",
+    "cholesky",
+    "control_law",
+    "decompose",
+    "differentiate_jsharp",
+    "lower_inverse",
+    "sym_eig",
+]
+
+SMOOTH, HARD, DLS = 0, 1, 2
+#: σ below RANK_RTOL·σ_max of its level counts as zero (the Gram route resolves σ to ~1e-8 σ_max).
+RANK_RTOL = 1e-6
+
+_jit = nb.njit(cache=True, nogil=True)
+
+# Coefficient kinds of level operators Uᵢ diag(c) Uᵢᵀ.
+_LAMBDA, _LAMBDA_PINV, _PROJ, _GAMMA = 0, 1, 2, 3
+
+
+@_jit
+def activation(sigma: float, delta: float, width: float, mode: int) -> float:
+    r"""Activation aᵢ(σ) of one singular direction.
+
+    smooth: (17), 0 below δ − h, 6Δ⁵ − 15Δ⁴ + 10Δ³ with Δ = (σ − δ + h)/h on [δ − h, δ], 1 above δ.
+    hard:   1 for σ ≥ δ, else 0 (classical truncated SVD at δ).
+    dls:    σ²/(σ² + λ²), λ = δ − h/2: damped least squares, half-activated where (17) is.
+    """
+    if mode == SMOOTH:
+        if sigma < delta - width:
+            return 0.0
+        if sigma > delta:
+            return 1.0
+        x = (sigma - delta + width) / width
+        return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+    if mode == HARD:
+        return 1.0 if sigma >= delta else 0.0
+    lam = delta - 0.5 * width
+    return sigma * sigma / (sigma * sigma + lam * lam)
+
+
+@_jit
+def cholesky(A: np.ndarray, L: np.ndarray) -> None:
+    """L Lᵀ = A for symmetric positive definite A; reads the upper triangle of A only."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 0.0:
+            raise ValueError("inertia matrix is not positive definite")
+        ljj = np.sqrt(s)
+        L[j, j] = ljj
+        for i in range(j + 1, n):
+            s = A[j, i]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / ljj
+        for i in range(j):
+            L[i, j] = 0.0
+
+
+@_jit
+def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
+    """Li = L⁻¹ for lower-triangular L (forward substitution, no general inversion)."""
+    n = L.shape[0]
+    for j in range(n):
+        for i in range(j):
+            Li[i, j] = 0.0
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            s = 0.0
+            for k in range(j, i):
+                s -= L[i, k] * Li[k, j]
+            Li[i, j] = s / L[i, i]
+
+
+@_jit
+def sym_eig(G: np.ndarray, m: int, w: np.ndarray, Z: np.ndarray) -> None:
+    """Eigen-decomposition of the symmetric m×m leading block of G by cyclic Jacobi rotations.
+
+    Writes eigenvalues to w[:m] in descending order and orthonormal eigenvectors to the columns of
+    Z[:m, :m]. G is not modified.
+    """
+    A = np.empty((m, m))
+    scale = 0.0
+    for i in range(m):
+        for j in range(m):
+            A[i, j] = G[i, j]
+            scale += G[i, j] * G[i, j]
+            Z[i, j] = 1.0 if i == j else 0.0
+    tol = 1e-15 * np.sqrt(scale) + 1e-300
+    for _sweep in range(50):
+        rotated = False
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = A[p, q]
+                if abs(apq) <= tol:
+                    continue
+                rotated = True
+                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(m):
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                A[p, q] = 0.0
+                A[q, p] = 0.0
+                for k in range(m):
+                    zkp = Z[k, p]
+                    zkq = Z[k, q]
+                    Z[k, p] = c * zkp - s * zkq
+                    Z[k, q] = s * zkp + c * zkq
+        if not rotated:
+            break
+    # selection sort, descending (m ≤ n is small)
+    for i in range(m):
+        w[i] = A[i, i]
+    for i in range(m):
+        best = i
+        for j in range(i + 1, m):
+            if w[j] > w[best]:
+                best = j
+        if best != i:
+            tmp = w[i]
+            w[i] = w[best]
+            w[best] = tmp
+            for k in range(m):
+                tmp = Z[k, i]
+                Z[k, i] = Z[k, best]
+                Z[k, best] = tmp
+
+
+@_jit
+def _complement_basis(W: np.ndarray, k: int, Q: np.ndarray) -> int:
+    """Orthonormal basis of the orthogonal complement of the k orthonormal columns W[:, :k].
+
+    Householder QR of W; the last n − k columns of its Q go to Q[:, :n−k]. Returns n − k.
+    """
+    n = W.shape[0]
+    A = W[:, :k].copy()
+    H = np.zeros((n, k))
+    for j in range(k):
+        norm = 0.0
+        for i in range(j, n):
+            norm += A[i, j] * A[i, j]
+        norm = np.sqrt(norm)
+        alpha = -norm if A[j, j] >= 0.0 else norm
+        vnorm = 0.0
+        for i in range(j, n):
+            H[i, j] = A[i, j]
+        H[j, j] -= alpha
+        for i in range(j, n):
+            vnorm += H[i, j] * H[i, j]
+        vnorm = np.sqrt(vnorm)
+        if vnorm > 0.0:
+            for i in range(j, n):
+                H[i, j] /= vnorm
+        for c in range(j, k):
+            s = 0.0
+            for i in range(j, n):
+                s += H[i, j] * A[i, c]
+            for i in range(j, n):
+                A[i, c] -= 2.0 * s * H[i, j]
+    d = n - k
+    for c in range(d):
+        for i in range(n):
+            Q[i, c] = 1.0 if i == k + c else 0.0
+    for j in range(k - 1, -1, -1):
+        for c in range(d):
+            s = 0.0
+            for i in range(j, n):
+                s += H[i, j] * Q[i, c]
+            for i in range(j, n):
+                Q[i, c] -= 2.0 * s * H[i, j]
+    return d
+
+
+@_jit
+def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank):
+    r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
+
+    Args:
+        M: Joint-space inertia (n, n) [upper triangle read].
+        J: Stacked task Jacobians Jᵢ (Σm, n), highest priority first.
+        off: Level offsets (r + 1,) into the stacked task coordinates.
+        delta, width: Per level δᵢ and hᵢ (r,).
+        mode: SMOOTH, HARD or DLS.
+        L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank: outputs, see the module docstring.
+    """
+    n = M.shape[0]
+    r = off.shape[0] - 1
+    msum = off[r]
+    cholesky(M, L)
+    lower_inverse(L, Linv)
+    # Ĵ⁰ = J L⁻ᵀ: (J L⁻ᵀ)[a, c] = Σ_{k ≤ c} J[a, k] L⁻¹[c, k]
+    Jh0 = np.empty((msum, n))
+    for a in range(msum):
+        for c in range(n):
+            s = 0.0
+            for k in range(c + 1):
+                s += J[a, k] * Linv[c, k]
+            Jh0[a, c] = s
+    P = np.eye(n)
+    Wact = np.empty((n, n))  # active V columns while P is an exact projector
+    k_active = 0
+    projector = True
+    Ublk[:, :] = 0.0
+    V[:, :] = 0.0
+    sig[:] = 0.0
+    act[:] = 0.0
+    Jbar[:, :] = 0.0
+    Jsh[:, :] = 0.0
+    w = np.empty(n)
+    Z = np.empty((n, n))
+    G = np.empty((n, n))
+    Q = np.empty((n, n))
+    X = np.empty((n, n))
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        d = n - k_active
+        p = 0
+        if projector and d < m:
+            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ: SVD of X = Ĵ⁰ᵢ Q (m × d) via its d×d Gram.
+            _complement_basis(Wact, k_active, Q)
+            for a in range(m):
+                for c in range(d):
+                    s = 0.0
+                    for k in range(n):
+                        s += Jh0[o + a, k] * Q[k, c]
+                    X[a, c] = s
+            for a in range(d):
+                for b in range(a, d):
+                    s = 0.0
+                    for k in range(m):
+                        s += X[k, a] * X[k, b]
+                    G[a, b] = s
+                    G[b, a] = s
+            sym_eig(G, d, w, Z)
+            smax = np.sqrt(max(w[0], 0.0)) if d > 0 else 0.0
+            for j in range(d):
+                s_j = np.sqrt(max(w[j], 0.0))
+                if s_j <= RANK_RTOL * smax or s_j == 0.0:
+                    break
+                sig[o + j] = s_j
+                for a in range(m):
+                    s = 0.0
+                    for c in range(d):
+                        s += X[a, c] * Z[c, j]
+                    Ublk[o + a, o + j] = s / s_j
+                for k in range(n):
+                    s = 0.0
+                    for c in range(d):
+                        s += Q[k, c] * Z[c, j]
+                    V[k, o + j] = s
+                p += 1
+        else:
+            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n), SVD via its m×m Gram.
+            for a in range(m):
+                for c in range(n):
+                    s = 0.0
+                    for k in range(n):
+                        s += Jh0[o + a, k] * P[k, c]
+                    X[a, c] = s
+            for a in range(m):
+                for b in range(a, m):
+                    s = 0.0
+                    for k in range(n):
+                        s += X[a, k] * X[b, k]
+                    G[a, b] = s
+                    G[b, a] = s
+            sym_eig(G, m, w, Z)
+            smax = np.sqrt(max(w[0], 0.0))
+            for j in range(m):
+                s_j = np.sqrt(max(w[j], 0.0))
+                if s_j <= RANK_RTOL * smax or s_j == 0.0:
+                    break
+                sig[o + j] = s_j
+                for a in range(m):
+                    Ublk[o + a, o + j] = Z[a, j]
+                for k in range(n):
+                    s = 0.0
+                    for a in range(m):
+                        s += X[a, k] * Z[a, j]
+                    V[k, o + j] = s / s_j
+                p += 1
+        rank[i] = p
+        for j in range(p):
+            act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
+        # Shaped J̄ᵢ = (Uᵢ AΣ Vᵢᵀ) Lᵀ and J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ)   (18a)
+        for a in range(m):
+            for c in range(n):
+                s = 0.0
+                for j in range(p):
+                    s += Ublk[o + a, o + j] * act[o + j] * sig[o + j] * V[c, o + j]
+                X[a, c] = s
+        for a in range(m):
+            for c in range(n):
+                s = 0.0
+                for k in range(c + 1):  # (S Lᵀ)[a, c] = Σ_k S[a, k] L[c, k], L[c, k] = 0 for k > c
+                    s += X[a, k] * L[c, k]
+                Jbar[o + a, c] = s
+        for k in range(n):
+            for a in range(m):
+                s = 0.0
+                for j in range(p):
+                    s += V[k, o + j] * (act[o + j] / sig[o + j]) * Ublk[o + a, o + j]
+                Z[k, a] = s
+        for rr in range(n):
+            for a in range(m):
+                s = 0.0
+                for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻¹[k, rr] Y[k, a]
+                    s += Linv[k, rr] * Z[k, a]
+                Jsh[rr, o + a] = s
+        # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ
+        for j in range(p):
+            aj = act[o + j]
+            if aj == 0.0:
+                continue
+            if aj < 1.0:
+                projector = False
+            for k in range(n):
+                vk = aj * V[k, o + j]
+                for c in range(n):
+                    P[k, c] -= vk * V[c, o + j]
+            if aj == 1.0 and projector:
+                for k in range(n):
+                    Wact[k, k_active] = V[k, o + j]
+                k_active += 1
+
+
+@_jit
+def differentiate_jsharp(Jsh, Jsh_prev, Jsh_dot, dt, rate_limit, has_history):
+    r"""Numerical d/dt J̄^# with a slew-rate limiter (Remark 2).
+
+    Jsh_dot ← Jsh_dot + clip((Jsh − Jsh_prev)/dt − Jsh_dot, ±rate_limit·dt), entry by entry: a jump
+    of J̄^# (an SVD discontinuity at a rank change) cannot kick μ by more than rate_limit·dt per
+    step. Without history (first step, after a reset) the derivative is zero. Jsh_prev ← Jsh.
+    """
+    n, msum = Jsh.shape
+    step = rate_limit * dt
+    for i in range(n):
+        for j in range(msum):
+            if has_history:
+                raw = (Jsh[i, j] - Jsh_prev[i, j]) / dt
+                change = raw - Jsh_dot[i, j]
+                if change > step:
+                    change = step
+                elif change < -step:
+                    change = -step
+                Jsh_dot[i, j] += change
+            else:
+                Jsh_dot[i, j] = 0.0
+            Jsh_prev[i, j] = Jsh[i, j]
+
+
+@_jit
+def _coeff(kind, s, a):
+    if a == 0.0:
+        return 0.0
+    if kind == _LAMBDA:
+        return a * a / (s * s)
+    if kind == _LAMBDA_PINV:
+        return a * a * s * s
+    if kind == _PROJ:
+        return a * a * a * a
+    return a * a
+
+
+@_jit
+def _level_apply(Ublk, sig, act, o, m, kind, y, out):
+    """out[o:o+m] = Uᵢ diag(c) Uᵢᵀ y[o:o+m] (Λᵢ, Λᵢ^#, ΛᵢΛᵢ^# or (J̄ᵢJ̄ᵢ^#)ᵀ, by ``kind``)."""
+    for a in range(m):
+        out[o + a] = 0.0
+    for j in range(m):
+        c = _coeff(kind, sig[o + j], act[o + j])
+        if c == 0.0:
+            continue
+        s = 0.0
+        for a in range(m):
+            s += Ublk[o + a, o + j] * y[o + a]
+        s *= c
+        for a in range(m):
+            out[o + a] += Ublk[o + a, o + j] * s
+
+
+@_jit
+def _mu_apply(M, C, Jsh, Jsh_dot, o, m, y, out, t1, t2):
+    r"""out[o:o+m] = μᵢ y[o:o+m] with μᵢ = J̄ᵢ^#ᵀ (C J̄ᵢ^# + M d/dt J̄ᵢ^#) (diagonal block of (12b))."""
+    n = M.shape[0]
+    for k in range(n):
+        s1 = 0.0
+        s2 = 0.0
+        for a in range(m):
+            s1 += Jsh[k, o + a] * y[o + a]
+            s2 += Jsh_dot[k, o + a] * y[o + a]
+        t1[k] = s1
+        t2[k] = s2
+    for a in range(m):
+        out[o + a] = 0.0
+    for k in range(n):
+        s = 0.0
+        for c in range(n):
+            s += C[k, c] * t1[c] + M[k, c] * t2[c]
+        for a in range(m):
+            out[o + a] += Jsh[k, o + a] * s
+
+
+@_jit
+def _gain_apply(Ublk, sig, act, o, m, Kbar, y, out, t1):
+    """out[o:o+m] = Kᵢ y with Kᵢ = ΛᵢΛᵢ^# K̄ᵢ ΛᵢΛᵢ^# (gains projected onto controllable directions)."""
+    _level_apply(Ublk, sig, act, o, m, _PROJ, y, t1)
+    for a in range(m):
+        s = 0.0
+        for b in range(m):
+            s += Kbar[o + a, o + b] * t1[o + b]
+        out[o + a] = s
+    for a in range(m):
+        t1[o + a] = out[o + a]
+    _level_apply(Ublk, sig, act, o, m, _PROJ, t1, out)
+
+
+@_jit
+def apply_B(J, Jsh, off, y, z):
+    r"""z = B y with B = T⁻¹ of (19), by forward substitution (no matrix is formed or inverted).
+
+    T is unit lower block-triangular with blocks Jᵢ J̄ⱼ^#, so T z = y gives
+    zᵢ = yᵢ − Jᵢ Σ_{j<i} J̄ⱼ^# zⱼ (the recursion in the proof of Proposition 1). Algorithm 1 forms
+    the same B explicitly (``srwbc_viz.control.transform.algorithm1``); the control law only ever
+    needs B times a vector.
+    """
+    n = J.shape[1]
+    r = off.shape[0] - 1
+    acc = np.zeros(n)
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        for a in range(m):
+            s = y[o + a]
+            for k in range(n):
+                s -= J[o + a, k] * acc[k]
+            z[o + a] = s
+        for k in range(n):
+            s = 0.0
+            for a in range(m):
+                s += Jsh[k, o + a] * z[o + a]
+            acc[k] += s
+
+
+@_jit
+def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, xerr, xd_des, xdd_des,
+                Kbar, Dbar, ff_on, dyn_on, fext, tau_ext, nsc, tau, F):
+    r"""Joint torques of the control law (21) with the task-level laws (23a)–(23e), (24) and (30).
+
+    τ = g + τ_μ + Σᵢ J̄ᵢᵀ Fᵢ,ctrl with τ_μ = J̄ᵀ(μ − μ̄)v, v = B ẋ, and
+    Fᵢ,ctrl = Λᵢẍᵢ,des + μᵢẋᵢ,des                                  (23b, if ff_on[i])
+            − Kᵢ x̃ᵢ − Dᵢ (ẋᵢ − ẋᵢ,des)                               (23c)
+            + Λᵢ Σⱼ<ᵢ (Bᵢⱼ ẍⱼ,ref + Ḃᵢⱼ ẋⱼ) + μᵢ Σⱼ<ᵢ Bᵢⱼ ẋⱼ          (23d, if dyn_on[i])
+            + (J̄ᵢJ̄ᵢ^#)ᵀ F^extᵢ − J̄ᵢ^#ᵀ τ^ext                         (23e)
+    with ẍⱼ,ref = ẍⱼ,des + Λⱼ^#(F^extⱼ − (μⱼ + Dⱼ)ẋ̃ⱼ − Kⱼx̃ⱼ) (24). The sums over j < i are
+    (B y)ᵢ − yᵢ and (Ḃ ẋ)ᵢ = −(B Ṫ v)ᵢ, evaluated by forward substitution (Ḃ = −B Ṫ B, with
+    Ṫᵢⱼ = J̇ᵢ J̄ⱼ^# + Jᵢ d/dt J̄ⱼ^#).
+
+    If ``nsc``, the last level's external force is (30): F^extᵣ = τ^ext − Σᵢ<ᵣ Jᵢᵀ ΛᵢΛᵢ^# F^extᵢ;
+    otherwise it is taken from ``fext`` as given.
+
+    Writes τ to ``tau`` (n,) and Fᵢ,ctrl + ((μ − μ̄)v)ᵢ to ``F`` (Σm,).
+    """
+    n = M.shape[0]
+    r = off.shape[0] - 1
+    msum = off[r]
+    t1 = np.empty(n)
+    t2 = np.empty(n)
+    tm = np.empty(msum)
+    tm2 = np.empty(msum)
+    fx = fext.copy()
+    if nsc:
+        o = off[r - 1]
+        for k in range(n):
+            fx[o + k] = tau_ext[k]
+        for i in range(r - 1):
+            oi = off[i]
+            mi = off[i + 1] - oi
+            _level_apply(Ublk, sig, act, oi, mi, _PROJ, fext, tm)
+            for k in range(n):
+                s = 0.0
+                for a in range(mi):
+                    s += J[oi + a, k] * tm[oi + a]
+                fx[o + k] -= s
+
+    xdot = np.empty(msum)
+    for a in range(msum):
+        s = 0.0
+        for k in range(n):
+            s += J[a, k] * dq[k]
+        xdot[a] = s
+    xdt = xdot - xd_des
+
+    # v = B ẋ, with the running sums Σⱼ<ᵢ J̄ⱼ^# vⱼ and Σⱼ<ᵢ d/dt J̄ⱼ^# vⱼ for Ṫ v.
+    v = np.empty(msum)
+    Tdv = np.empty(msum)
+    w_acc = np.zeros(n)
+    wd_acc = np.zeros(n)
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        for a in range(m):
+            s = xdot[o + a]
+            st = 0.0
+            for k in range(n):
+                s -= J[o + a, k] * w_acc[k]
+                st += Jdot[o + a, k] * w_acc[k] + J[o + a, k] * wd_acc[k]
+            v[o + a] = s
+            Tdv[o + a] = st
+        for k in range(n):
+            s1 = 0.0
+            s2 = 0.0
+            for a in range(m):
+                s1 += Jsh[k, o + a] * v[o + a]
+                s2 += Jsh_dot[k, o + a] * v[o + a]
+            w_acc[k] += s1
+            wd_acc[k] += s2
+    Bdot_xdot = np.empty(msum)
+    apply_B(J, Jsh, off, Tdv, Bdot_xdot)
+    for a in range(msum):
+        Bdot_xdot[a] = -Bdot_xdot[a]
+
+    # ẍ_ref (24) for every level but the last, then Σⱼ<ᵢ Bᵢⱼ ẍⱼ,ref.
+    kx = np.empty(msum)
+    dx = np.empty(msum)
+    xdd_ref = np.zeros(msum)
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        _gain_apply(Ublk, sig, act, o, m, Kbar, xerr, kx, tm)
+        _gain_apply(Ublk, sig, act, o, m, Dbar, xdt, dx, tm)
+        if i == r - 1:
+            break
+        _mu_apply(M, C, Jsh, Jsh_dot, o, m, xdt, tm2, t1, t2)
+        for a in range(m):
+            tm[o + a] = fx[o + a] - tm2[o + a] - dx[o + a] - kx[o + a]
+        _level_apply(Ublk, sig, act, o, m, _LAMBDA_PINV, tm, xdd_ref)
+        for a in range(m):
+            xdd_ref[o + a] += xdd_des[o + a]
+    B_ref = np.empty(msum)
+    apply_B(J, Jsh, off, xdd_ref, B_ref)
+
+    # (μ v) stacked: J̄^#ᵀ (C J̄^# v + M d/dt J̄^# v); the running sums above end as J̄^# v, d/dt J̄^# v.
+    for k in range(n):
+        s = 0.0
+        for c in range(n):
+            s += C[k, c] * w_acc[c] + M[k, c] * wd_acc[c]
+        t1[k] = s
+    mu_v = np.empty(msum)
+    for a in range(msum):
+        s = 0.0
+        for k in range(n):
+            s += Jsh[k, a] * t1[k]
+        mu_v[a] = s
+
+    lam_arg = np.empty(msum)
+    mu_arg = np.empty(msum)
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        for a in range(m):
+            la = 0.0
+            ma = -v[o + a]  # μᵢ(· − vᵢ): the diagonal block μ̄ᵢvᵢ leaves τ_μ
+            if ff_on[i]:
+                la += xdd_des[o + a]
+                ma += xd_des[o + a]
+            if dyn_on[i] and i > 0:
+                la += (B_ref[o + a] - xdd_ref[o + a]) + Bdot_xdot[o + a]
+                ma += v[o + a] - xdot[o + a]
+            lam_arg[o + a] = la
+            mu_arg[o + a] = ma
+        _level_apply(Ublk, sig, act, o, m, _LAMBDA, lam_arg, tm)
+        _mu_apply(M, C, Jsh, Jsh_dot, o, m, mu_arg, tm2, t1, t2)
+        _level_apply(Ublk, sig, act, o, m, _GAMMA, fx, lam_arg)
+        for a in range(m):
+            s = 0.0
+            for k in range(n):
+                s += Jsh[k, o + a] * tau_ext[k]
+            F[o + a] = tm[o + a] + tm2[o + a] + mu_v[o + a] - kx[o + a] - dx[o + a] + lam_arg[o + a] - s
+
+    for k in range(n):
+        s = g[k]
+        for a in range(msum):
+            s += Jbar[a, k] * F[a]
+        tau[k] = s
