@@ -5,8 +5,8 @@ Why compiled: the method is ~0.1 MFLOP a step, but a NumPy transcription makes ~
 
 Notation (the paper's): M = L Lᵀ (Cholesky), Ĵᵢ := J̄ᵢ L⁻ᵀ, and Pᵢ := L⁻¹ Nᵢ L, so that the
 recursion (18b) Nᵢ = Nᵢ₋₁ − L Vᵢ Aᵢ Vᵢᵀ L⁻¹ reads Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (P₀ = I) and the prioritized
-Jacobian J̄ᵢ = Jᵢ Nᵢ₋₁ᵀ gives Ĵᵢ = (Jᵢ L⁻ᵀ) Pᵢ₋₁. The SVD (8) Ĵᵢ = Uᵢ Σᵢ Vᵢᵀ is computed from the
-eigen-decomposition of a Gram matrix (cyclic Jacobi; exact to ~1e-8 σ_max, far below any threshold).
+Jacobian J̄ᵢ = Jᵢ Nᵢ₋₁ᵀ gives Ĵᵢ = (Jᵢ L⁻ᵀ) Pᵢ₋₁. The SVD (8) Ĵᵢ = Uᵢ Σᵢ Vᵢᵀ is computed by
+one-sided Jacobi rotations (high relative accuracy, no Gram matrix, no LAPACK call).
 When every activation so far is exactly 0 or 1, Pᵢ₋₁ is the orthogonal projector onto the complement
 of the active V columns, and a level larger than that complement (the posture level) is decomposed
 in it: a d×d problem with d = n − (active dimensions above) instead of mᵢ×mᵢ.
@@ -38,12 +38,12 @@ __all__ = [
     "decompose",
     "differentiate_jsharp",
     "lower_inverse",
-    "sym_eig",
+    "svd_columns",
 ]
 
 SMOOTH, HARD, DLS = 0, 1, 2
-#: σ below RANK_RTOL·σ_max of its level counts as zero (the Gram route resolves σ to ~1e-8 σ_max).
-RANK_RTOL = 1e-6
+#: σ below RANK_RTOL·σ_max of its level counts as zero (numerical rank).
+RANK_RTOL = 1e-9
 
 _jit = nb.njit(cache=True, nogil=True)
 
@@ -109,69 +109,73 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 
 @_jit
-def sym_eig(G: np.ndarray, m: int, w: np.ndarray, Z: np.ndarray) -> None:
-    """Eigen-decomposition of the symmetric m×m leading block of G by cyclic Jacobi rotations.
+def svd_columns(A: np.ndarray, rows: int, cols: int, R: np.ndarray, s: np.ndarray) -> None:
+    """Thin SVD A = Ũ diag(s) Rᵀ of the rows×cols leading block of A by one-sided (Hestenes) Jacobi.
 
-    Writes eigenvalues to w[:m] in descending order and orthonormal eigenvectors to the columns of
-    Z[:m, :m]. G is not modified.
+    Rotates column pairs of A until they are mutually orthogonal: A R = Ũ diag(s). On return
+    A[:rows, :cols] holds A R (columns Ũ[:, k]·s[k]), R[:cols, :cols] the orthogonal R and
+    s[:cols] the column norms, all sorted by descending s. One-sided Jacobi has high relative
+    accuracy: small singular values and their vectors are as exact as the data allow (no Gram matrix).
     """
-    A = np.empty((m, m))
-    scale = 0.0
-    for i in range(m):
-        for j in range(m):
-            A[i, j] = G[i, j]
-            scale += G[i, j] * G[i, j]
-            Z[i, j] = 1.0 if i == j else 0.0
-    tol = 1e-15 * np.sqrt(scale) + 1e-300
-    for _sweep in range(50):
+    for i in range(cols):
+        for j in range(cols):
+            R[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(60):
         rotated = False
-        for p in range(m - 1):
-            for q in range(p + 1, m):
-                apq = A[p, q]
-                if abs(apq) <= tol:
+        for p in range(cols - 1):
+            for q in range(p + 1, cols):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for k in range(rows):
+                    ap = A[k, p]
+                    aq = A[k, q]
+                    alpha += ap * ap
+                    beta += aq * aq
+                    gamma += ap * aq
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
                     continue
                 rotated = True
-                theta = (A[q, q] - A[p, p]) / (2.0 * apq)
-                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                if theta < 0.0:
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                if zeta < 0.0:
                     t = -t
-                c = 1.0 / np.sqrt(t * t + 1.0)
-                s = t * c
-                for k in range(m):
-                    akp = A[k, p]
-                    akq = A[k, q]
-                    A[k, p] = c * akp - s * akq
-                    A[k, q] = s * akp + c * akq
-                for k in range(m):
-                    apk = A[p, k]
-                    aqk = A[q, k]
-                    A[p, k] = c * apk - s * aqk
-                    A[q, k] = s * apk + c * aqk
-                A[p, q] = 0.0
-                A[q, p] = 0.0
-                for k in range(m):
-                    zkp = Z[k, p]
-                    zkq = Z[k, q]
-                    Z[k, p] = c * zkp - s * zkq
-                    Z[k, q] = s * zkp + c * zkq
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = c * t
+                for k in range(rows):
+                    ap = A[k, p]
+                    aq = A[k, q]
+                    A[k, p] = c * ap - sn * aq
+                    A[k, q] = sn * ap + c * aq
+                for k in range(cols):
+                    rp = R[k, p]
+                    rq = R[k, q]
+                    R[k, p] = c * rp - sn * rq
+                    R[k, q] = sn * rp + c * rq
         if not rotated:
             break
-    # selection sort, descending (m ≤ n is small)
-    for i in range(m):
-        w[i] = A[i, i]
-    for i in range(m):
+    for j in range(cols):
+        norm = 0.0
+        for k in range(rows):
+            norm += A[k, j] * A[k, j]
+        s[j] = np.sqrt(norm)
+    for i in range(cols):  # selection sort, descending (cols ≤ n is small)
         best = i
-        for j in range(i + 1, m):
-            if w[j] > w[best]:
+        for j in range(i + 1, cols):
+            if s[j] > s[best]:
                 best = j
         if best != i:
-            tmp = w[i]
-            w[i] = w[best]
-            w[best] = tmp
-            for k in range(m):
-                tmp = Z[k, i]
-                Z[k, i] = Z[k, best]
-                Z[k, best] = tmp
+            tmp = s[i]
+            s[i] = s[best]
+            s[best] = tmp
+            for k in range(rows):
+                tmp = A[k, i]
+                A[k, i] = A[k, best]
+                A[k, best] = tmp
+            for k in range(cols):
+                tmp = R[k, i]
+                R[k, i] = R[k, best]
+                R[k, best] = tmp
 
 
 @_jit
@@ -256,7 +260,6 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
     Jsh[:, :] = 0.0
     w = np.empty(n)
     Z = np.empty((n, n))
-    G = np.empty((n, n))
     Q = np.empty((n, n))
     X = np.empty((n, n))
     for i in range(r):
@@ -265,68 +268,44 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
         d = n - k_active
         p = 0
         if projector and d < m:
-            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ: SVD of X = Ĵ⁰ᵢ Q (m × d) via its d×d Gram.
+            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ = X Qᵀ with X = Ĵ⁰ᵢ Q (m × d): X = Uᵢ Σᵢ Rᵀ gives Vᵢ = Q R.
             _complement_basis(Wact, k_active, Q)
             for a in range(m):
                 for c in range(d):
-                    s = 0.0
+                    acc = 0.0
                     for k in range(n):
-                        s += Jh0[o + a, k] * Q[k, c]
-                    X[a, c] = s
-            for a in range(d):
-                for b in range(a, d):
-                    s = 0.0
-                    for k in range(m):
-                        s += X[k, a] * X[k, b]
-                    G[a, b] = s
-                    G[b, a] = s
-            sym_eig(G, d, w, Z)
-            smax = np.sqrt(max(w[0], 0.0)) if d > 0 else 0.0
+                        acc += Jh0[o + a, k] * Q[k, c]
+                    X[a, c] = acc
+            svd_columns(X, m, d, Z, w)
             for j in range(d):
-                s_j = np.sqrt(max(w[j], 0.0))
-                if s_j <= RANK_RTOL * smax or s_j == 0.0:
+                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
                     break
-                sig[o + j] = s_j
+                sig[o + j] = w[j]
                 for a in range(m):
-                    s = 0.0
-                    for c in range(d):
-                        s += X[a, c] * Z[c, j]
-                    Ublk[o + a, o + j] = s / s_j
+                    Ublk[o + a, o + j] = X[a, j] / w[j]
                 for k in range(n):
-                    s = 0.0
+                    acc = 0.0
                     for c in range(d):
-                        s += Q[k, c] * Z[c, j]
-                    V[k, o + j] = s
+                        acc += Q[k, c] * Z[c, j]
+                    V[k, o + j] = acc
                 p += 1
         else:
-            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n), SVD via its m×m Gram.
-            for a in range(m):
-                for c in range(n):
-                    s = 0.0
-                    for k in range(n):
-                        s += Jh0[o + a, k] * P[k, c]
-                    X[a, c] = s
-            for a in range(m):
-                for b in range(a, m):
-                    s = 0.0
-                    for k in range(n):
-                        s += X[a, k] * X[b, k]
-                    G[a, b] = s
-                    G[b, a] = s
-            sym_eig(G, m, w, Z)
-            smax = np.sqrt(max(w[0], 0.0))
+            # Ĵᵢᵀ = Pᵢ₋₁ Ĵ⁰ᵢᵀ (n × m) = Vᵢ Σᵢ Rᵀ gives Uᵢ = R.
+            for k in range(n):
+                for a in range(m):
+                    acc = 0.0
+                    for c in range(n):
+                        acc += P[k, c] * Jh0[o + a, c]
+                    X[k, a] = acc
+            svd_columns(X, n, m, Z, w)
             for j in range(m):
-                s_j = np.sqrt(max(w[j], 0.0))
-                if s_j <= RANK_RTOL * smax or s_j == 0.0:
+                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
                     break
-                sig[o + j] = s_j
+                sig[o + j] = w[j]
                 for a in range(m):
                     Ublk[o + a, o + j] = Z[a, j]
                 for k in range(n):
-                    s = 0.0
-                    for a in range(m):
-                        s += X[a, k] * Z[a, j]
-                    V[k, o + j] = s / s_j
+                    V[k, o + j] = X[k, j] / w[j]
                 p += 1
         rank[i] = p
         for j in range(p):
