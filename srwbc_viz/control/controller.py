@@ -259,6 +259,7 @@ class Controller:
         self._fade_from = self._fade_s.copy()
         self._fade_to = self._fade_s.copy()
         self._fade_t0 = np.full(r, math.nan)
+        self._thresholds_dirty = True
         self._update_thresholds(0.0)
         self._t_prev: float | None = None
 
@@ -299,7 +300,12 @@ class Controller:
             self._Dbar[s, s] = t.damping
             if isinstance(t, PostureTask):  # constant Jacobian: fill once
                 t.jacobian(None, self._J[s])
-        self._variable = [i for i, t in enumerate(self.tasks) if not isinstance(t, PostureTask)]
+        frame_tasks = [i for i, t in enumerate(self.tasks) if isinstance(t, FrameTask)]
+        self._frame_dst = np.array([self.offsets[i] + k for i in frame_tasks for k in range(self.tasks[i].dim)],
+                                   dtype=np.int64)
+        self._frame_src = np.array([6 * self.tasks[i].slot + row for i in frame_tasks for row in self.tasks[i].rows],
+                                   dtype=np.int64)
+        self._custom = [i for i, t in enumerate(self.tasks) if not isinstance(t, FrameTask | PostureTask)]
         self._ff_on = np.array([not t.impedance_only for t in self.tasks])
         self._dyn_on = self._ff_on.copy()
         self._delta = np.zeros(r)
@@ -315,8 +321,11 @@ class Controller:
         self._act = np.zeros(msum)
         self._V = np.zeros((n, msum))
         self._rank = np.zeros(r, dtype=np.int64)
+        self._Rwarm = np.eye(msum)  # warm start of the per-level SVDs
         self._tau = np.zeros(n)
         self._F = np.zeros(msum)
+        self._xdt = np.zeros(msum)
+        self._enabled = np.array([t.enabled for t in self.tasks])
         self._zeros_m = np.zeros(msum)
         self._zeros_n = np.zeros(n)
 
@@ -350,6 +359,7 @@ class Controller:
         """
         i = self.index(task)
         self.tasks[i].enabled = bool(enabled)
+        self._enabled[i] = bool(enabled)
         self._fade_from[i] = self._fade_s[i]
         self._fade_to[i] = 0.0 if enabled else 1.0
         self._fade_t0[i] = math.nan  # starts at the next step
@@ -360,12 +370,14 @@ class Controller:
         if not (value > 0 and math.isfinite(value)):
             raise InvalidTask(f"max_reflected_inertia must be > 0, got {value}")
         t.max_reflected_inertia = float(value)
+        self._thresholds_dirty = True
 
     def set_activation_width_ratio(self, task: str | int, ratio: float) -> None:
         """h/δ of the activation (17), 0 < ratio < 1."""
         if not 0 < ratio < 1:
             raise InvalidTask(f"activation_width_ratio must be in (0, 1), got {ratio}")
         self.task(task).activation_width_ratio = float(ratio)
+        self._thresholds_dirty = True
 
     def set_gains(self, task: str | int, stiffness=None, damping=None) -> None:
         """Replace K̄ᵢ and/or D̄ᵢ (m numbers or an m×m matrix)."""
@@ -397,28 +409,39 @@ class Controller:
         self._fade_s[:] = self._fade_to
         self._fade_from[:] = self._fade_to
         self._fade_t0[:] = -math.inf
+        self._thresholds_dirty = True
 
     # ------------------------------------------------------------------------------------ stepping
     def _update_thresholds(self, t: float) -> None:
+        """Effective δᵢ = δᵢ·disable_factor^sᵢ(t) and hᵢ = ratio·δᵢ, sᵢ ramping 0 ↔ 1 on enable/disable."""
+        fading = self._fade_s != self._fade_to
+        if not (self._thresholds_dirty or fading.any()):
+            return
         T = self.params.fade_time
+        for i in np.flatnonzero(fading):
+            if math.isnan(self._fade_t0[i]):
+                self._fade_t0[i] = t
+            u = 1.0 if T <= 0 else (t - self._fade_t0[i]) / T
+            s = self._fade_from[i] + (self._fade_to[i] - self._fade_from[i]) * _smoothstep(u)
+            self._fade_s[i] = self._fade_to[i] if u >= 1.0 else s
         for i, task in enumerate(self.tasks):
-            if self._fade_s[i] != self._fade_to[i]:
-                if math.isnan(self._fade_t0[i]):
-                    self._fade_t0[i] = t
-                u = 1.0 if T <= 0 else (t - self._fade_t0[i]) / T
-                s = self._fade_from[i] + (self._fade_to[i] - self._fade_from[i]) * _smoothstep(u)
-                self._fade_s[i] = self._fade_to[i] if u >= 1.0 else s
             delta = task.threshold * self.params.disable_factor ** self._fade_s[i]
             self._delta[i] = delta
             self._width[i] = task.activation_width_ratio * delta
+        self._thresholds_dirty = False
 
-    def _fill(self, dyn: RobotDynamics, q: np.ndarray, J: np.ndarray, with_dot: bool) -> None:
-        for i in self._variable:
-            t = self.tasks[i]
+    def _fill(self, dyn: RobotDynamics, J: np.ndarray, Jdot: np.ndarray | None) -> None:
+        """Task Jacobians (and J̇) of the variable tasks into the stacked arrays."""
+        if len(self._frame_dst):
+            nf = len(dyn.frame_ids)
+            J[self._frame_dst] = dyn.J6.reshape(nf * 6, self.n)[self._frame_src]
+            if Jdot is not None:
+                Jdot[self._frame_dst] = dyn.dJ6.reshape(nf * 6, self.n)[self._frame_src]
+        for i in self._custom:
             s = slice(self.offsets[i], self.offsets[i + 1])
-            t.jacobian(dyn, J[s])
-            if with_dot:
-                t.jacobian_dot(dyn, self._Jdot[s])
+            self.tasks[i].jacobian(dyn, J[s])
+            if Jdot is not None:
+                self.tasks[i].jacobian_dot(dyn, Jdot[s])
 
     def step(self, q, dq, t: float, f_ext=None, tau_ext=None) -> StepResult:
         r"""One control step: τ of (21) at state (q, q̇) and time t [s].
@@ -438,7 +461,7 @@ class Controller:
             raise SrwbcError(f"q and dq must have shape ({self.n},), got {q.shape} and {dq.shape}")
         dyn = self.dyn
         dyn.update(q, dq)
-        self._fill(dyn, q, self._J, with_dot=True)
+        self._fill(dyn, self._J, self._Jdot)
         for i, task in enumerate(self.tasks):
             if task.reference is None:
                 self.set_reference(i, task.current(dyn, q))
@@ -446,7 +469,7 @@ class Controller:
         self._update_thresholds(t)
         kernel.decompose(dyn.M, self._J, self.offsets, self._delta, self._width, self._mode, self._L,
                          self._Linv, self._Jbar, self._Jsh, self._Ublk, self._sig, self._act, self._V,
-                         self._rank)
+                         self._rank, self._Rwarm)
         if self.params.mu_mode == "exact":
             self._Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
         else:
@@ -460,12 +483,12 @@ class Controller:
         kernel.control_law(dyn.M, dyn.C, dyn.g, self._J, self._Jdot, self.offsets, self._Jbar, self._Jsh,
                            self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
                            self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
-                           self.params.null_space_compliance, self._tau, self._F)
+                           self.params.null_space_compliance, self._tau, self._F, self._xdt)
         diag = StepDiagnostics(
             t, self.task_names, self.kinds, self.offsets,
-            np.array([task.enabled for task in self.tasks]), self._sig.copy(), self._act.copy(),
+            self._enabled.copy(), self._sig.copy(), self._act.copy(),
             self._rank.copy(), self._delta.copy(), self._width.copy(), self._xerr.copy(),
-            self._J @ dq - self._xd_des, self._F.copy())
+            self._xdt.copy(), self._F.copy())
         return StepResult(self._tau.copy(), diag)
 
     def _stack_fext(self, f_ext) -> np.ndarray:
@@ -495,13 +518,14 @@ class Controller:
         aux = self._aux
         aux.update_position(q)
         J = self._J.copy()
-        self._fill(aux, q, J, with_dot=False)
+        self._fill(aux, J, None)
         n, msum, r = self.n, self.msum, len(self.tasks)
         out = dict(L=np.zeros((n, n)), Linv=np.zeros((n, n)), Jbar=np.zeros((msum, n)), Jsh=np.zeros((n, msum)),
                    Ublk=np.zeros((msum, msum)), sig=np.zeros(msum), act=np.zeros(msum), V=np.zeros((n, msum)),
                    rank=np.zeros(r, dtype=np.int64))
         kernel.decompose(aux.M, J, self.offsets, self._delta, self._width, self._mode, out["L"], out["Linv"],
-                         out["Jbar"], out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"])
+                         out["Jbar"], out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"],
+                         np.eye(msum))
         return Decomposition(self.offsets, J, aux.M.copy(), out["L"], out["Jbar"], out["Jsh"], out["Ublk"],
                              out["sig"], out["act"], out["V"], out["rank"])
 

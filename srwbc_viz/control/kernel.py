@@ -38,7 +38,7 @@ __all__ = [
     "decompose",
     "differentiate_jsharp",
     "lower_inverse",
-    "svd_columns",
+    "svd_rows",
 ]
 
 SMOOTH, HARD, DLS = 0, 1, 2
@@ -109,27 +109,28 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 
 @_jit
-def svd_columns(A: np.ndarray, rows: int, cols: int, R: np.ndarray, s: np.ndarray) -> None:
-    """Thin SVD A = Ũ diag(s) Rᵀ of the rows×cols leading block of A by one-sided (Hestenes) Jacobi.
+def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarray) -> None:
+    """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
 
-    Rotates column pairs of A until they are mutually orthogonal: A R = Ũ diag(s). On return
-    A[:rows, :cols] holds A R (columns Ũ[:, k]·s[k]), R[:cols, :cols] the orthogonal R and
-    s[:cols] the column norms, all sorted by descending s. One-sided Jacobi has high relative
-    accuracy: small singular values and their vectors are as exact as the data allow (no Gram matrix).
+    Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
+    A = R diag(s) Ṽᵀ. On return A[:count, :length] holds Rᵀ A (row k = s[k] ṽₖᵀ), R[:count, :count]
+    the orthogonal R and s[:count] the row norms, sorted by descending s. One-sided Jacobi has high
+    relative accuracy: small singular values and their vectors are as exact as the data allow (no Gram
+    matrix). Rows are contiguous, so every inner loop runs over contiguous memory.
     """
-    for i in range(cols):
-        for j in range(cols):
+    for i in range(count):
+        for j in range(count):
             R[i, j] = 1.0 if i == j else 0.0
     for _sweep in range(60):
         rotated = False
-        for p in range(cols - 1):
-            for q in range(p + 1, cols):
+        for p in range(count - 1):
+            for q in range(p + 1, count):
                 alpha = 0.0
                 beta = 0.0
                 gamma = 0.0
-                for k in range(rows):
-                    ap = A[k, p]
-                    aq = A[k, q]
+                for k in range(length):
+                    ap = A[p, k]
+                    aq = A[q, k]
                     alpha += ap * ap
                     beta += aq * aq
                     gamma += ap * aq
@@ -142,89 +143,77 @@ def svd_columns(A: np.ndarray, rows: int, cols: int, R: np.ndarray, s: np.ndarra
                     t = -t
                 c = 1.0 / np.sqrt(1.0 + t * t)
                 sn = c * t
-                for k in range(rows):
-                    ap = A[k, p]
-                    aq = A[k, q]
-                    A[k, p] = c * ap - sn * aq
-                    A[k, q] = sn * ap + c * aq
-                for k in range(cols):
+                for k in range(length):
+                    ap = A[p, k]
+                    aq = A[q, k]
+                    A[p, k] = c * ap - sn * aq
+                    A[q, k] = sn * ap + c * aq
+                for k in range(count):
                     rp = R[k, p]
                     rq = R[k, q]
                     R[k, p] = c * rp - sn * rq
                     R[k, q] = sn * rp + c * rq
         if not rotated:
             break
-    for j in range(cols):
+    for j in range(count):
         norm = 0.0
-        for k in range(rows):
-            norm += A[k, j] * A[k, j]
+        for k in range(length):
+            norm += A[j, k] * A[j, k]
         s[j] = np.sqrt(norm)
-    for i in range(cols):  # selection sort, descending (cols ≤ n is small)
+    for i in range(count):  # selection sort, descending (count ≤ n is small)
         best = i
-        for j in range(i + 1, cols):
+        for j in range(i + 1, count):
             if s[j] > s[best]:
                 best = j
         if best != i:
             tmp = s[i]
             s[i] = s[best]
             s[best] = tmp
-            for k in range(rows):
-                tmp = A[k, i]
-                A[k, i] = A[k, best]
-                A[k, best] = tmp
-            for k in range(cols):
+            for k in range(length):
+                tmp = A[i, k]
+                A[i, k] = A[best, k]
+                A[best, k] = tmp
+            for k in range(count):
                 tmp = R[k, i]
                 R[k, i] = R[k, best]
                 R[k, best] = tmp
 
 
 @_jit
-def _complement_basis(W: np.ndarray, k: int, Q: np.ndarray) -> int:
-    """Orthonormal basis of the orthogonal complement of the k orthonormal columns W[:, :k].
+def _complement_basis(P: np.ndarray, d: int, QT: np.ndarray) -> None:
+    """d orthonormal rows QT[:d] spanning the range of the orthogonal projector P (rank d).
 
-    Householder QR of W; the last n − k columns of its Q go to Q[:, :n−k]. Returns n − k.
+    Pivoted Gram–Schmidt on the rows of P (P is symmetric, its rows span its range): repeatedly
+    take the row with the largest residual norm, normalise it and remove it from the others.
     """
-    n = W.shape[0]
-    A = W[:, :k].copy()
-    H = np.zeros((n, k))
-    for j in range(k):
-        norm = 0.0
-        for i in range(j, n):
-            norm += A[i, j] * A[i, j]
-        norm = np.sqrt(norm)
-        alpha = -norm if A[j, j] >= 0.0 else norm
-        vnorm = 0.0
-        for i in range(j, n):
-            H[i, j] = A[i, j]
-        H[j, j] -= alpha
-        for i in range(j, n):
-            vnorm += H[i, j] * H[i, j]
-        vnorm = np.sqrt(vnorm)
-        if vnorm > 0.0:
-            for i in range(j, n):
-                H[i, j] /= vnorm
-        for c in range(j, k):
-            s = 0.0
-            for i in range(j, n):
-                s += H[i, j] * A[i, c]
-            for i in range(j, n):
-                A[i, c] -= 2.0 * s * H[i, j]
-    d = n - k
+    n = P.shape[0]
+    Rw = P.copy()
+    norms = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += Rw[i, k] * Rw[i, k]
+        norms[i] = acc
     for c in range(d):
+        best = 0
+        for i in range(1, n):
+            if norms[i] > norms[best]:
+                best = i
+        inv = 1.0 / np.sqrt(norms[best])
+        for k in range(n):
+            QT[c, k] = Rw[best, k] * inv
         for i in range(n):
-            Q[i, c] = 1.0 if i == k + c else 0.0
-    for j in range(k - 1, -1, -1):
-        for c in range(d):
-            s = 0.0
-            for i in range(j, n):
-                s += H[i, j] * Q[i, c]
-            for i in range(j, n):
-                Q[i, c] -= 2.0 * s * H[i, j]
-    return d
+            acc = 0.0
+            for k in range(n):
+                acc += Rw[i, k] * QT[c, k]
+            norms[i] = 0.0
+            for k in range(n):
+                Rw[i, k] -= acc * QT[c, k]
+                norms[i] += Rw[i, k] * Rw[i, k]
 
 
 @_jit
-def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank):
+def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank, Rwarm):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
     Args:
@@ -234,23 +223,26 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
         delta, width: Per level δᵢ and hᵢ (r,).
         mode: SMOOTH, HARD or DLS.
         L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank: outputs, see the module docstring.
+        Rwarm: (Σm, Σm) block-diagonal orthogonal matrices, in: the left singular vectors of the
+            previous call (a warm start: the rotations left to do are small), out: this call's.
+            Only affects speed; identity blocks are a valid cold start.
     """
     n = M.shape[0]
     r = off.shape[0] - 1
     msum = off[r]
     cholesky(M, L)
     lower_inverse(L, Linv)
-    # Ĵ⁰ = J L⁻ᵀ: (J L⁻ᵀ)[a, c] = Σ_{k ≤ c} J[a, k] L⁻¹[c, k]
+    LinvT = Linv.T.copy()  # L⁻ᵀ, upper triangular, contiguous rows
+    # Ĵ⁰ = J L⁻ᵀ: Ĵ⁰[a, c] = Σ_{k ≤ c} J[a, k] L⁻¹[c, k]
     Jh0 = np.empty((msum, n))
     for a in range(msum):
         for c in range(n):
-            s = 0.0
+            acc = 0.0
             for k in range(c + 1):
-                s += J[a, k] * Linv[c, k]
-            Jh0[a, c] = s
+                acc += J[a, k] * Linv[c, k]
+            Jh0[a, c] = acc
     P = np.eye(n)
-    Wact = np.empty((n, n))  # active V columns while P is an exact projector
-    k_active = 0
+    k_active = 0  # number of directions removed with activation exactly 1 while P is a projector
     projector = True
     Ublk[:, :] = 0.0
     V[:, :] = 0.0
@@ -259,82 +251,109 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
     Jbar[:, :] = 0.0
     Jsh[:, :] = 0.0
     w = np.empty(n)
-    Z = np.empty((n, n))
-    Q = np.empty((n, n))
+    Rm = np.empty((n, n))
+    QT = np.empty((n, n))
     X = np.empty((n, n))
+    S = np.empty((n, n))
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
         d = n - k_active
         p = 0
         if projector and d < m:
-            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ = X Qᵀ with X = Ĵ⁰ᵢ Q (m × d): X = Uᵢ Σᵢ Rᵀ gives Vᵢ = Q R.
-            _complement_basis(Wact, k_active, Q)
-            for a in range(m):
-                for c in range(d):
+            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The SVD of
+            # Xᵀ = (Ĵ⁰ᵢ Q)ᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Ĵᵢ = Ũ Σ (Q R)ᵀ: Uᵢ = Ũ, Vᵢ = Q R.
+            _complement_basis(P, d, QT)
+            for c in range(d):
+                for a in range(m):
                     acc = 0.0
                     for k in range(n):
-                        acc += Jh0[o + a, k] * Q[k, c]
-                    X[a, c] = acc
-            svd_columns(X, m, d, Z, w)
+                        acc += Jh0[o + a, k] * QT[c, k]
+                    X[c, a] = acc
+            svd_rows(X, d, m, Rm, w)
             for j in range(d):
                 if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
                     break
                 sig[o + j] = w[j]
                 for a in range(m):
-                    Ublk[o + a, o + j] = X[a, j] / w[j]
+                    Ublk[o + a, o + j] = X[j, a] / w[j]
                 for k in range(n):
                     acc = 0.0
                     for c in range(d):
-                        acc += Q[k, c] * Z[c, j]
+                        acc += QT[c, k] * Rm[c, j]
                     V[k, o + j] = acc
                 p += 1
         else:
-            # Ĵᵢᵀ = Pᵢ₋₁ Ĵ⁰ᵢᵀ (n × m) = Vᵢ Σᵢ Rᵀ gives Uᵢ = R.
-            for k in range(n):
-                for a in range(m):
+            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n, P symmetric); its SVD by rows, Rᵀ Ĵᵢ = Σ Vᵀ, gives Uᵢ = R.
+            for a in range(m):
+                for c in range(n):
                     acc = 0.0
-                    for c in range(n):
-                        acc += P[k, c] * Jh0[o + a, c]
-                    X[k, a] = acc
-            svd_columns(X, n, m, Z, w)
+                    for k in range(n):
+                        acc += Jh0[o + a, k] * P[c, k]
+                    X[a, c] = acc
+            # warm start: X ← R₀ᵀ X with last call's rotation, then U = R₀ R
+            for a in range(m):
+                for c in range(n):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Rwarm[o + b, o + a] * X[b, c]
+                    S[a, c] = acc
+            for a in range(m):
+                for c in range(n):
+                    X[a, c] = S[a, c]
+            svd_rows(X, m, n, Rm, w)
+            for a in range(m):
+                for j in range(m):
+                    acc = 0.0
+                    for b in range(m):
+                        acc += Rwarm[o + a, o + b] * Rm[b, j]
+                    S[a, j] = acc
+            for a in range(m):
+                for j in range(m):
+                    Rwarm[o + a, o + j] = S[a, j]
             for j in range(m):
                 if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
                     break
                 sig[o + j] = w[j]
                 for a in range(m):
-                    Ublk[o + a, o + j] = Z[a, j]
+                    Ublk[o + a, o + j] = Rwarm[o + a, o + j]
                 for k in range(n):
-                    V[k, o + j] = X[k, j] / w[j]
+                    V[k, o + j] = X[j, k] / w[j]
                 p += 1
         rank[i] = p
         for j in range(p):
             act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
         # Shaped J̄ᵢ = (Uᵢ AΣ Vᵢᵀ) Lᵀ and J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ)   (18a)
+        for j in range(p):
+            w[j] = act[o + j] * sig[o + j]
         for a in range(m):
             for c in range(n):
-                s = 0.0
+                acc = 0.0
                 for j in range(p):
-                    s += Ublk[o + a, o + j] * act[o + j] * sig[o + j] * V[c, o + j]
-                X[a, c] = s
+                    acc += Ublk[o + a, o + j] * w[j] * V[c, o + j]
+                S[a, c] = acc
         for a in range(m):
             for c in range(n):
-                s = 0.0
+                acc = 0.0
                 for k in range(c + 1):  # (S Lᵀ)[a, c] = Σ_k S[a, k] L[c, k], L[c, k] = 0 for k > c
-                    s += X[a, k] * L[c, k]
-                Jbar[o + a, c] = s
-        for k in range(n):
-            for a in range(m):
-                s = 0.0
+                    acc += S[a, k] * L[c, k]
+                Jbar[o + a, c] = acc
+        for j in range(p):
+            w[j] = act[o + j] / sig[o + j]
+        for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
+            for k in range(n):
+                acc = 0.0
                 for j in range(p):
-                    s += V[k, o + j] * (act[o + j] / sig[o + j]) * Ublk[o + a, o + j]
-                Z[k, a] = s
+                    acc += Ublk[o + a, o + j] * w[j] * V[k, o + j]
+                S[a, k] = acc
         for rr in range(n):
             for a in range(m):
-                s = 0.0
-                for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻¹[k, rr] Y[k, a]
-                    s += Linv[k, rr] * Z[k, a]
-                Jsh[rr, o + a] = s
+                acc = 0.0
+                for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] Y[k, a]
+                    acc += LinvT[rr, k] * S[a, k]
+                Jsh[rr, o + a] = acc
+        if i == r - 1:
+            break  # the last Nᵣ is not needed
         # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ
         for j in range(p):
             aj = act[o + j]
@@ -342,14 +361,12 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
                 continue
             if aj < 1.0:
                 projector = False
+            elif projector:
+                k_active += 1
             for k in range(n):
                 vk = aj * V[k, o + j]
                 for c in range(n):
                     P[k, c] -= vk * V[c, o + j]
-            if aj == 1.0 and projector:
-                for k in range(n):
-                    Wact[k, k_active] = V[k, o + j]
-                k_active += 1
 
 
 @_jit
@@ -472,7 +489,7 @@ def apply_B(J, Jsh, off, y, z):
 
 @_jit
 def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, xerr, xd_des, xdd_des,
-                Kbar, Dbar, ff_on, dyn_on, fext, tau_ext, nsc, tau, F):
+                Kbar, Dbar, ff_on, dyn_on, fext, tau_ext, nsc, tau, F, xdt):
     r"""Joint torques of the control law (21) with the task-level laws (23a)–(23e), (24) and (30).
 
     τ = g + τ_μ + Σᵢ J̄ᵢᵀ Fᵢ,ctrl with τ_μ = J̄ᵀ(μ − μ̄)v, v = B ẋ, and
@@ -487,7 +504,7 @@ def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     If ``nsc``, the last level's external force is (30): F^extᵣ = τ^ext − Σᵢ<ᵣ Jᵢᵀ ΛᵢΛᵢ^# F^extᵢ;
     otherwise it is taken from ``fext`` as given.
 
-    Writes τ to ``tau`` (n,) and Fᵢ,ctrl + ((μ − μ̄)v)ᵢ to ``F`` (Σm,).
+    Writes τ to ``tau`` (n,), Fᵢ,ctrl + ((μ − μ̄)v)ᵢ to ``F`` (Σm,) and ẋ − ẋ_des to ``xdt``.
     """
     n = M.shape[0]
     r = off.shape[0] - 1
@@ -517,7 +534,8 @@ def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, x
         for k in range(n):
             s += J[a, k] * dq[k]
         xdot[a] = s
-    xdt = xdot - xd_des
+    for a in range(msum):
+        xdt[a] = xdot[a] - xd_des[a]
 
     # v = B ẋ, with the running sums Σⱼ<ᵢ J̄ⱼ^# vⱼ and Σⱼ<ᵢ d/dt J̄ⱼ^# vⱼ for Ṫ v.
     v = np.empty(msum)
