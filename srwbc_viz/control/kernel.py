@@ -6,10 +6,14 @@ Why compiled: the method is ~0.1 MFLOP a step, but a NumPy transcription makes ~
 Notation (the paper's): M = L Lᵀ (Cholesky), Ĵᵢ := J̄ᵢ L⁻ᵀ, and Pᵢ := L⁻¹ Nᵢ L, so that the
 recursion (18b) Nᵢ = Nᵢ₋₁ − L Vᵢ Aᵢ Vᵢᵀ L⁻¹ reads Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (P₀ = I) and the prioritized
 Jacobian J̄ᵢ = Jᵢ Nᵢ₋₁ᵀ gives Ĵᵢ = (Jᵢ L⁻ᵀ) Pᵢ₋₁. The SVD (8) Ĵᵢ = Uᵢ Σᵢ Vᵢᵀ is computed by
-one-sided Jacobi rotations (high relative accuracy, no Gram matrix, no LAPACK call).
-When every activation so far is exactly 0 or 1, Pᵢ₋₁ is the orthogonal projector onto the complement
-of the active V columns, and a level larger than that complement (the posture level) is decomposed
-in it: a d×d problem with d = n − (active dimensions above) instead of mᵢ×mᵢ.
+one-sided Jacobi rotations (high relative accuracy, no Gram matrix, no LAPACK call), warm-started
+from the previous call. A level larger than range(Pᵢ₋₁) (the posture level, whose higher levels have
+taken most directions) is decomposed in an orthonormal basis of that range: a d-row problem with
+d = rank(Pᵢ₋₁) (≈ n − Σ directions removed above) instead of mᵢ rows.
+
+With activations strictly between 0 and 1, Nᵢ of (18b) is not a projector (Pᵢ can even have small
+negative eigenvalues): the paper's analysis assumes A ∈ {0, 1}, and strict priority below a fading
+level is approximate until the fade ends (see tests/test_control.py).
 
 Level data is stored stacked, level i in rows/columns off[i]:off[i+1] ("its block"):
   sig, act (Σm,)       σᵢ,ₖ descending and aᵢ(σᵢ,ₖ) (17); zero where k ≥ rank
@@ -44,6 +48,11 @@ __all__ = [
 SMOOTH, HARD, DLS = 0, 1, 2
 #: σ below RANK_RTOL·σ_max of its level counts as zero (numerical rank).
 RANK_RTOL = 1e-9
+#: Residual below which a direction is outside the range of Pᵢ (dimensionless, eigenvalues ≤ 1).
+RANGE_ATOL = 1e-10
+#: Levels up to this dimension are decomposed directly (mᵢ rows); larger ones (the posture level) in
+#: an orthonormal basis of range(Pᵢ₋₁), of dimension d = rank(Pᵢ₋₁), when d < mᵢ.
+SMALL_LEVEL = 6
 
 _jit = nb.njit(cache=True, nogil=True)
 
@@ -109,31 +118,35 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 
 @_jit
-def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarray) -> None:
+def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarray, warm: bool = False) -> None:
     """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
 
     Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
     A = R diag(s) Ṽᵀ. On return A[:count, :length] holds Rᵀ A (row k = s[k] ṽₖᵀ), R[:count, :count]
-    the orthogonal R and s[:count] the row norms, sorted by descending s. One-sided Jacobi has high
+    the orthogonal R and s[:count] the row norms, sorted by descending s. With ``warm``, R holds an
+    orthogonal R₀ on entry and A is taken as R₀ᵀ A₀ (already rotated): the result is R = R₀ G. One-sided Jacobi has high
     relative accuracy: small singular values and their vectors are as exact as the data allow (no Gram
     matrix). Rows are contiguous, so every inner loop runs over contiguous memory.
     """
-    for i in range(count):
-        for j in range(count):
-            R[i, j] = 1.0 if i == j else 0.0
+    if not warm:
+        for i in range(count):
+            for j in range(count):
+                R[i, j] = 1.0 if i == j else 0.0
     for _sweep in range(60):
+        # squared row norms, recomputed each sweep and updated exactly by each rotation in between
+        for j in range(count):
+            acc = 0.0
+            for k in range(length):
+                acc += A[j, k] * A[j, k]
+            s[j] = acc
         rotated = False
         for p in range(count - 1):
             for q in range(p + 1, count):
-                alpha = 0.0
-                beta = 0.0
                 gamma = 0.0
                 for k in range(length):
-                    ap = A[p, k]
-                    aq = A[q, k]
-                    alpha += ap * ap
-                    beta += aq * aq
-                    gamma += ap * aq
+                    gamma += A[p, k] * A[q, k]
+                alpha = s[p]
+                beta = s[q]
                 if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
                     continue
                 rotated = True
@@ -153,6 +166,8 @@ def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarra
                     rq = R[k, q]
                     R[k, p] = c * rp - sn * rq
                     R[k, q] = sn * rp + c * rq
+                s[p] = alpha - t * gamma
+                s[q] = beta + t * gamma
         if not rotated:
             break
     for j in range(count):
@@ -180,11 +195,12 @@ def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarra
 
 
 @_jit
-def _complement_basis(P: np.ndarray, d: int, QT: np.ndarray) -> None:
-    """d orthonormal rows QT[:d] spanning the range of the orthogonal projector P (rank d).
+def _range_basis(P: np.ndarray, QT: np.ndarray) -> int:
+    """Orthonormal rows QT[:d] spanning the range of the symmetric matrix P; returns d (its rank).
 
-    Pivoted Gram–Schmidt on the rows of P (P is symmetric, its rows span its range): repeatedly
-    take the row with the largest residual norm, normalise it and remove it from the others.
+    Pivoted modified Gram–Schmidt on the rows of P (rank-revealing): repeatedly take the row with
+    the largest residual, normalise it, remove it from the others; stop when every residual is below
+    RANGE_ATOL (P is dimensionless, eigenvalues ≤ 1; exactly removed directions leave ~1e-15).
     """
     n = P.shape[0]
     Rw = P.copy()
@@ -194,22 +210,38 @@ def _complement_basis(P: np.ndarray, d: int, QT: np.ndarray) -> None:
         for k in range(n):
             acc += Rw[i, k] * Rw[i, k]
         norms[i] = acc
-    for c in range(d):
+    d = 0
+    for _c in range(n):
         best = 0
         for i in range(1, n):
             if norms[i] > norms[best]:
                 best = i
-        inv = 1.0 / np.sqrt(norms[best])
+        if norms[best] <= RANGE_ATOL * RANGE_ATOL:
+            break
         for k in range(n):
-            QT[c, k] = Rw[best, k] * inv
+            QT[d, k] = Rw[best, k]
+        for c in range(d):  # re-orthogonalise ("twice is enough"): P may have tiny eigenvalues
+            acc = 0.0
+            for k in range(n):
+                acc += QT[d, k] * QT[c, k]
+            for k in range(n):
+                QT[d, k] -= acc * QT[c, k]
+        acc = 0.0
+        for k in range(n):
+            acc += QT[d, k] * QT[d, k]
+        inv = 1.0 / np.sqrt(acc)
+        for k in range(n):
+            QT[d, k] *= inv
         for i in range(n):
             acc = 0.0
             for k in range(n):
-                acc += Rw[i, k] * QT[c, k]
+                acc += Rw[i, k] * QT[d, k]
             norms[i] = 0.0
             for k in range(n):
-                Rw[i, k] -= acc * QT[c, k]
+                Rw[i, k] -= acc * QT[d, k]
                 norms[i] += Rw[i, k] * Rw[i, k]
+        d += 1
+    return d
 
 
 @_jit
@@ -242,8 +274,6 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
                 acc += J[a, k] * Linv[c, k]
             Jh0[a, c] = acc
     P = np.eye(n)
-    k_active = 0  # number of directions removed with activation exactly 1 while P is a projector
-    projector = True
     Ublk[:, :] = 0.0
     V[:, :] = 0.0
     sig[:] = 0.0
@@ -251,6 +281,7 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
     Jbar[:, :] = 0.0
     Jsh[:, :] = 0.0
     w = np.empty(n)
+    live = np.empty(n, dtype=np.int64)
     Rm = np.empty((n, n))
     QT = np.empty((n, n))
     X = np.empty((n, n))
@@ -258,17 +289,22 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
-        d = n - k_active
+        d = _range_basis(P, QT) if m > SMALL_LEVEL else n
         p = 0
-        if projector and d < m:
-            # Ĵᵢ = Ĵ⁰ᵢ Q Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The SVD of
-            # Xᵀ = (Ĵ⁰ᵢ Q)ᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Ĵᵢ = Ũ Σ (Q R)ᵀ: Uᵢ = Ũ, Vᵢ = Q R.
-            _complement_basis(P, d, QT)
+        if d < m:
+            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
+            # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
+            for c in range(d):
+                for k in range(n):
+                    acc = 0.0
+                    for l in range(n):
+                        acc += QT[c, l] * P[k, l]
+                    S[c, k] = acc
             for c in range(d):
                 for a in range(m):
                     acc = 0.0
                     for k in range(n):
-                        acc += Jh0[o + a, k] * QT[c, k]
+                        acc += S[c, k] * Jh0[o + a, k]
                     X[c, a] = acc
             svd_rows(X, d, m, Rm, w)
             for j in range(d):
@@ -291,46 +327,46 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
                     for k in range(n):
                         acc += Jh0[o + a, k] * P[c, k]
                     X[a, c] = acc
-            # warm start: X ← R₀ᵀ X with last call's rotation, then U = R₀ R
+            # warm start from last call's rotation R₀: X ← R₀ᵀ X, then U = R₀ G
             for a in range(m):
                 for c in range(n):
                     acc = 0.0
                     for b in range(m):
                         acc += Rwarm[o + b, o + a] * X[b, c]
                     S[a, c] = acc
+                for b in range(m):
+                    Rm[a, b] = Rwarm[o + a, o + b]
             for a in range(m):
                 for c in range(n):
                     X[a, c] = S[a, c]
-            svd_rows(X, m, n, Rm, w)
+            svd_rows(X, m, n, Rm, w, True)
             for a in range(m):
                 for j in range(m):
-                    acc = 0.0
-                    for b in range(m):
-                        acc += Rwarm[o + a, o + b] * Rm[b, j]
-                    S[a, j] = acc
-            for a in range(m):
-                for j in range(m):
-                    Rwarm[o + a, o + j] = S[a, j]
+                    Rwarm[o + a, o + j] = Rm[a, j]
             for j in range(m):
                 if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
                     break
                 sig[o + j] = w[j]
                 for a in range(m):
-                    Ublk[o + a, o + j] = Rwarm[o + a, o + j]
+                    Ublk[o + a, o + j] = Rm[a, j]
                 for k in range(n):
                     V[k, o + j] = X[j, k] / w[j]
                 p += 1
         rank[i] = p
         for j in range(p):
             act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
-        # Shaped J̄ᵢ = (Uᵢ AΣ Vᵢᵀ) Lᵀ and J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ)   (18a)
+        # Shaped J̄ᵢ = (Uᵢ AΣ Vᵢᵀ) Lᵀ and J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ)   (18a), over directions with a > 0
+        na = 0
         for j in range(p):
-            w[j] = act[o + j] * sig[o + j]
+            if act[o + j] > 0.0:
+                live[na] = j
+                na += 1
         for a in range(m):
             for c in range(n):
                 acc = 0.0
-                for j in range(p):
-                    acc += Ublk[o + a, o + j] * w[j] * V[c, o + j]
+                for t in range(na):
+                    j = live[t]
+                    acc += Ublk[o + a, o + j] * (act[o + j] * sig[o + j]) * V[c, o + j]
                 S[a, c] = acc
         for a in range(m):
             for c in range(n):
@@ -338,13 +374,12 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
                 for k in range(c + 1):  # (S Lᵀ)[a, c] = Σ_k S[a, k] L[c, k], L[c, k] = 0 for k > c
                     acc += S[a, k] * L[c, k]
                 Jbar[o + a, c] = acc
-        for j in range(p):
-            w[j] = act[o + j] / sig[o + j]
         for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
             for k in range(n):
                 acc = 0.0
-                for j in range(p):
-                    acc += Ublk[o + a, o + j] * w[j] * V[k, o + j]
+                for t in range(na):
+                    j = live[t]
+                    acc += Ublk[o + a, o + j] * (act[o + j] / sig[o + j]) * V[k, o + j]
                 S[a, k] = acc
         for rr in range(n):
             for a in range(m):
@@ -359,10 +394,6 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
             aj = act[o + j]
             if aj == 0.0:
                 continue
-            if aj < 1.0:
-                projector = False
-            elif projector:
-                k_active += 1
             for k in range(n):
                 vk = aj * V[k, o + j]
                 for c in range(n):

@@ -1,0 +1,133 @@
+"""Benchmarks behind ``srwbc-viz bench``: medians and p99 of what the speed targets are about.
+
+Timings on a shared machine are noisy; every figure is a median (and p99) over many repetitions, and
+variants are compared within one run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from srwbc_viz.config import load_controller, load_robot
+from srwbc_viz.control import Controller, kernel
+from srwbc_viz.model import RobotModel
+
+__all__ = ["bench_controller", "moving_trajectory", "stats"]
+
+
+def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
+    """Median, p99 and mean in microseconds."""
+    us = np.asarray(samples_s, dtype=float) * 1e6
+    return {"median": round(float(np.median(us)), 2), "p99": round(float(np.percentile(us, 99)), 2),
+            "mean": round(float(us.mean()), 2)}
+
+
+def moving_trajectory(q_home: np.ndarray, steps: int, dt: float = 1e-3, amplitude: float = 0.35):
+    """A smooth whole-body motion around q_home (each joint a sine of its own phase, 0.3 Hz):
+    yields (t, q, q̇). It passes through fades of the activation now and then, as real motion does."""
+    n = len(q_home)
+    phase = np.arange(n, dtype=float)
+    w = 2 * np.pi * 0.3
+    for k in range(steps):
+        t = k * dt
+        yield t, q_home + amplitude * np.sin(w * t + phase), amplitude * w * np.cos(w * t + phase)
+
+
+def _time(fn: Callable[[], object], repeat: int) -> list[float]:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def bench_controller(steps: int = 3000) -> dict:
+    """Time whole ``Controller.step`` calls of the default robot and hierarchy along a moving
+    trajectory, plus the parts: Pinocchio terms, per-level decomposition, μ, B, control law."""
+    robot_cfg = load_robot()
+    robot = RobotModel(robot_cfg)
+    cfg = load_controller(robot=robot_cfg)
+    ctrl = Controller.from_config(robot.pin_model, cfg)
+    traj = list(moving_trajectory(robot.q_home, steps, cfg.dt))
+    for t, q, dq in traj[:50]:  # compile / warm caches
+        ctrl.step(q, dq, t)
+
+    result: dict = {"n": robot.n, "levels": len(ctrl.tasks), "steps": steps}
+    for mode in ("smooth", "hard", "dls"):
+        ctrl.set_transition(mode)
+        ctrl.reset()
+        samples, fractional = [], 0
+        for t, q, dq in traj:
+            t0 = time.perf_counter()
+            _tau, diag = ctrl.step(q, dq, t)
+            samples.append(time.perf_counter() - t0)
+            a = diag.activation
+            fractional += bool(np.any((a > 0) & (a < 1)))
+        key = "controller_step_us" if mode == "smooth" else f"controller_step_us_{mode}"
+        result[key] = stats(samples)
+        result[key]["steps_with_fading_direction"] = fractional
+    ctrl.set_transition(cfg.transition)
+
+    # Parts, on the same trajectory.
+    dyn = ctrl.dyn
+    parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "tasks", "decomposition", "mu_derivative",
+                                                      "control_law", "B_apply")}
+    level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
+    y = np.random.default_rng(0).standard_normal(ctrl.msum)
+    z = np.zeros(ctrl.msum)
+    for k, (t, q, dq) in enumerate(traj):
+        parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
+        t0 = time.perf_counter()
+        ctrl._fill(dyn, ctrl._J, ctrl._Jdot)
+        for i, task in enumerate(ctrl.tasks):
+            task.error(dyn, q, ctrl._views[i][2])
+        parts["tasks"].append(time.perf_counter() - t0)
+        args = (dyn.M, ctrl._J, ctrl.offsets, ctrl._delta, ctrl._width, ctrl._mode, ctrl._L, ctrl._Linv,
+                ctrl._Jbar, ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm)
+        parts["decomposition"] += _time(lambda args=args: kernel.decompose(*args), 1)
+        if k % 10 == 0:  # levels 1..i only: the increments are the per-level costs
+            for i in range(len(ctrl.tasks) + 1):
+                off = ctrl.offsets[: i + 1] if i else np.array([0, 0], dtype=np.int64)
+                J = ctrl._J[: max(off[-1], 1)]
+                sub = (dyn.M, J, off) + args[3:]
+                level_samples[i] += _time(lambda sub=sub: kernel.decompose(*sub), 1)
+        parts["mu_derivative"] += _time(lambda t=t: kernel.differentiate_jsharp(
+            ctrl._Jsh, ctrl._Jsh_prev, ctrl._Jsh_dot, 1e-3, ctrl.params.mu_rate_limit, k > 0), 1)
+        parts["B_apply"] += _time(lambda: kernel.apply_B(ctrl._J, ctrl._Jsh, ctrl.offsets, y, z), 1)
+        law = (dyn.M, dyn.C, dyn.g, ctrl._J, ctrl._Jdot, ctrl.offsets, ctrl._Jbar, ctrl._Jsh, ctrl._Jsh_dot,
+               ctrl._Ublk, ctrl._sig, ctrl._act, dq, ctrl._xerr, ctrl._xd_des, ctrl._xdd_des, ctrl._Kbar,
+               ctrl._Dbar, ctrl._ff_on, ctrl._dyn_on, ctrl._zeros_m, ctrl._zeros_n, False, ctrl._tau, ctrl._F,
+               ctrl._xdt)
+        parts["control_law"] += _time(lambda law=law: kernel.control_law(*law), 1)
+    result["dynamics_us"] = stats(parts.pop("dynamics"))
+    result["breakdown_us"] = {k: stats(v)["median"] for k, v in parts.items()}
+    medians = [float(np.median(s)) * 1e6 for s in level_samples]
+    result["breakdown_us"]["decomposition_per_level"] = {
+        "setup (Cholesky, L^-1, J L^-T)": round(medians[0], 2),
+        **{name: round(medians[i + 1] - medians[i], 2) for i, name in enumerate(ctrl.task_names)}}
+    result["breakdown_us"]["B_apply"] = result["breakdown_us"].pop("B_apply")  # one B·y; the law uses three
+    return result
+
+
+def format_table(result: dict) -> str:
+    """Human-readable summary of a bench result."""
+    lines = [f"robot n = {result['n']}, {result['levels']} levels, {result['steps']} steps along a moving trajectory"]
+    for key in [k for k in result if k.startswith("controller_step_us")]:
+        s = result[key]
+        lines.append(f"{key:28s} median {s['median']:8.1f} µs   p99 {s['p99']:8.1f} µs"
+                     f"   ({s['steps_with_fading_direction']} steps with a fading direction)")
+    lines.append(f"{'dynamics_us':28s} median {result['dynamics_us']['median']:8.1f} µs")
+    for key, value in result["breakdown_us"].items():
+        if isinstance(value, dict):
+            lines.append(f"  {key}:")
+            lines += [f"    {k:32s} {v:8.1f} µs" for k, v in value.items()]
+        else:
+            lines.append(f"  {key:34s} {value:8.1f} µs")
+    for key in ("loop_realtime", "headless_speedup"):
+        if key in result:
+            lines.append(f"{key}: {result[key]}")
+    return "\n".join(lines)
