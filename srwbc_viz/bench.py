@@ -15,7 +15,7 @@ from srwbc_viz.config import load_controller, load_robot
 from srwbc_viz.control import Controller, kernel
 from srwbc_viz.model import RobotModel
 
-__all__ = ["bench_controller", "moving_trajectory", "stats"]
+__all__ = ["bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -87,7 +87,7 @@ def bench_controller(steps: int = 3000) -> dict:
             task.error(dyn, q, ctrl._views[i][2])
         parts["tasks"].append(time.perf_counter() - t0)
         args = (dyn.M, ctrl._J, ctrl.offsets, ctrl._delta, ctrl._width, ctrl._mode, ctrl._L, ctrl._Linv,
-                ctrl._Jbar, ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm)
+                ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm)
         parts["decomposition"] += _time(lambda args=args: kernel.decompose(*args), 1)
         if k % 10 == 0:  # levels 1..i only: the increments are the per-level costs
             for i in range(len(ctrl.tasks) + 1):
@@ -98,7 +98,7 @@ def bench_controller(steps: int = 3000) -> dict:
         parts["mu_derivative"] += _time(lambda t=t: kernel.differentiate_jsharp(
             ctrl._Jsh, ctrl._Jsh_prev, ctrl._Jsh_dot, 1e-3, ctrl.params.mu_rate_limit, k > 0), 1)
         parts["B_apply"] += _time(lambda: kernel.apply_B(ctrl._J, ctrl._Jsh, ctrl.offsets, y, z), 1)
-        law = (dyn.M, dyn.C, dyn.g, ctrl._J, ctrl._Jdot, ctrl.offsets, ctrl._Jbar, ctrl._Jsh, ctrl._Jsh_dot,
+        law = (dyn.M, dyn.C, dyn.g, ctrl._J, ctrl._Jdot, ctrl.offsets, ctrl._L, ctrl._V, ctrl._Jsh, ctrl._Jsh_dot,
                ctrl._Ublk, ctrl._sig, ctrl._act, dq, ctrl._xerr, ctrl._xd_des, ctrl._xdd_des, ctrl._Kbar,
                ctrl._Dbar, ctrl._ff_on, ctrl._dyn_on, ctrl._zeros_m, ctrl._zeros_n, False, ctrl._tau, ctrl._F,
                ctrl._xdt)
@@ -131,3 +131,41 @@ def format_table(result: dict) -> str:
         if key in result:
             lines.append(f"{key}: {result[key]}")
     return "\n".join(lines)
+
+
+def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
+    """``seconds`` of the realtime loop in its own process (free scenario) with a telemetry consumer
+    attached in this process reading every frame like the GUI does; meanwhile a task is disabled and
+    enabled again and a wrench applied and removed, so the loop also runs its fading paths."""
+    from srwbc_viz.sim import commands as C
+    from srwbc_viz.sim.realtime import SimProcess
+
+    script = [(0.15, C.SetEnabled("left_tcp_position", False)), (0.35, C.SetEnabled("left_tcp_position", True)),
+              (0.55, C.ApplyWrench("bench", "right_tcp", (0.0, 0.0, 40.0))), (0.75, C.ClearWrench("bench"))]
+    with SimProcess("free") as sp:
+        time.sleep(2.0)  # warm up
+        sp.send("reset_stats")
+        start = time.perf_counter()
+        frames, k = 0, 0
+        while (elapsed := time.perf_counter() - start) < seconds:
+            while script and elapsed >= script[0][0] * seconds:
+                sp.send(script.pop(0)[1])
+            sp.poll()
+            got, k = sp.telemetry.since(k)
+            frames += len(got)
+            time.sleep(1.0 / consumer_hz)
+        result = sp.stats()
+    result["consumer_frames_per_s"] = round(frames / seconds, 1)
+    return result
+
+
+def bench_headless(sim_seconds: float = 5.0) -> float:
+    """Simulated time / wall time of a headless run of the default robot (free scenario)."""
+    import io
+
+    from srwbc_viz.sim.headless import run_scenario
+    from srwbc_viz.sim.scenario import load_scenario
+
+    _log, metrics = run_scenario(load_scenario("free"), None, duration=sim_seconds, progress=False, stream=io.StringIO())
+    return metrics["speedup"]
+

@@ -15,16 +15,48 @@ def _bench(args: argparse.Namespace) -> int:
     from srwbc_viz import bench
 
     result = bench.bench_controller(steps=args.steps)
+    if args.loop_seconds > 0:
+        result["loop_realtime"] = bench.bench_loop(seconds=args.loop_seconds)
+    if args.headless_seconds > 0:
+        result["headless_speedup"] = bench.bench_headless(sim_seconds=args.headless_seconds)
     print(json.dumps(result, indent=None if args.json else 2) if args.json else bench.format_table(result))
     return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from srwbc_viz.sim.headless import run_scenario
+    from srwbc_viz.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, transition=args.transition)
+    if args.duration is not None and not args.duration > 0:
+        raise SrwbcError(f"--duration must be > 0 s, got {args.duration}")
+    _log, metrics = run_scenario(scenario, args.out, duration=args.duration, sensing=args.sensing,
+                                 progress=not args.quiet)
+    print(json.dumps(metrics, indent=2))
+    print(f"wrote {args.out}/log.npz, {args.out}/metrics.json", file=sys.stderr)
+    return 1 if metrics["diverged"] else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scenario headless, as fast as possible; write log and metrics")
+    r.add_argument("scenario", help="scenario name in static_config/scenarios (e.g. free, sim1, sim2) or a .toml path")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    r.add_argument("--transition", choices=("smooth", "hard", "dls"), default=None,
+                   help="transition mode (default: the scenario's controller setting)")
+    r.add_argument("--sensing", choices=("ideal", "observer"), default="ideal",
+                   help="external forces for the controller: ideal, or τ_ext from a momentum observer")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_run)
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")
+    b.add_argument("--loop-seconds", type=float, default=60.0,
+                   help="seconds of the realtime loop with a telemetry consumer (default 60; 0: skip)")
+    b.add_argument("--headless-seconds", type=float, default=5.0,
+                   help="simulated seconds of the headless speed run (default 5; 0: skip)")
     b.set_defaults(func=_bench)
     return parser
 

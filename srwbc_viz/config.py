@@ -22,7 +22,12 @@ from typing import Any
 from srwbc_viz.errors import ConfigError
 
 __all__ = [
+    "MU_MODES",
     "REPO_ROOT",
+    "Table",
+    "non_negative",
+    "number",
+    "positive",
     "STATIC_CONFIG",
     "TASK_KINDS",
     "TRANSITIONS",
@@ -60,7 +65,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, "(syntax)", str(exc)) from None
 
 
-class _Table:
+class Table:
     """A TOML table being read: every key taken is checked, leftovers are errors."""
 
     def __init__(self, data: Any, file: Path, key: str):
@@ -86,8 +91,8 @@ class _Table:
             return default
         return self.data[name]
 
-    def table(self, name: str, default: Any = _MISSING) -> _Table:
-        return _Table(self.raw(name, default), self.file, self.path(name))
+    def table(self, name: str, default: Any = _MISSING) -> Table:
+        return Table(self.raw(name, default), self.file, self.path(name))
 
     def string(self, name: str, default: Any = _MISSING, choices: tuple[str, ...] | None = None) -> str:
         value = self.raw(name, default)
@@ -105,7 +110,7 @@ class _Table:
 
     def number(self, name: str, default: Any = _MISSING, *, check: Callable[[float], bool] | None = None,
                allowed: str = "") -> float:
-        return _number(self.raw(name, default), self.error, name, check, allowed)
+        return number(self.raw(name, default), self.error, name, check, allowed)
 
     def finish(self) -> None:
         unknown = [k for k in self.data if k not in self._taken]
@@ -119,7 +124,7 @@ def _type_name(value: Any) -> str:
             float: "a number"}.get(type(value), type(value).__name__)
 
 
-def _number(value: Any, error: Callable[[str, str], ConfigError], name: str,
+def number(value: Any, error: Callable[[str, str], ConfigError], name: str,
             check: Callable[[float], bool] | None, allowed: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise error(name, f"expected a number{f' ({allowed})' if allowed else ''}, got {_type_name(value)}")
@@ -129,11 +134,11 @@ def _number(value: Any, error: Callable[[str, str], ConfigError], name: str,
     return value
 
 
-def _positive(x: float) -> bool:
+def positive(x: float) -> bool:
     return 0.0 < x < math.inf
 
 
-def _non_negative(x: float) -> bool:
+def non_negative(x: float) -> bool:
     return 0.0 <= x < math.inf
 
 
@@ -185,6 +190,11 @@ class RobotConfig:
         urdf_info: Link and joint names of the URDF.
         armature: Rotor inertia per movable joint [kg m² or kg] (MuJoCo adds the same to M).
         home: Home position per movable joint [rad or m] (joints not listed: 0).
+        platform_joints: Velocity-controlled joints (admittance interface); the others are torque-controlled.
+        servo_velocity_gain: Velocity-servo gain per platform joint [N s/m or N m s/rad].
+        servo_position_gain: Drift correction of the servo [1/s].
+        max_torque: Divergence bound on any commanded joint torque [N m or N].
+        max_velocity: Divergence bound on any joint velocity [rad/s or m/s].
     """
 
     source: Path
@@ -193,6 +203,11 @@ class RobotConfig:
     urdf_info: UrdfInfo
     armature: Mapping[str, float]
     home: Mapping[str, float]
+    platform_joints: tuple[str, ...] = ()
+    servo_velocity_gain: tuple[float, ...] = ()
+    servo_position_gain: float = 20.0
+    max_torque: float = 5000.0
+    max_velocity: float = 25.0
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -202,7 +217,7 @@ class RobotConfig:
 def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     """Load and validate a robot TOML file (see ``static_config/robot.toml``)."""
     path = Path(path)
-    top = _Table(read_toml(path), path, "")
+    top = Table(read_toml(path), path, "")
     robot = top.table("robot")
     name = robot.string("name")
     urdf = (path.parent / robot.string("urdf")).resolve()
@@ -212,7 +227,7 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     arm = robot.table("armature", {})
     assigned: set[str] = set()
     for pattern in list(arm.data):
-        value = arm.number(pattern, check=_non_negative, allowed="≥ 0 [kg m² or kg]")
+        value = arm.number(pattern, check=non_negative, allowed="≥ 0 [kg m² or kg]")
         matches = [j for j in info.joints if fnmatch.fnmatchcase(j, pattern)]
         if not matches:
             raise arm.error(pattern, f"pattern matches no movable joint; joints: {', '.join(info.joints)}")
@@ -225,11 +240,28 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     home_table = robot.table("home", {})
     home = _joint_values(home_table, info, allowed="a position [rad or m]")
     robot.finish()
+
+    platform = top.table("platform", {})
+    joints = platform.raw("joints", [])
+    if not isinstance(joints, list) or any(j not in info.joints for j in joints) or len(set(joints)) != len(joints):
+        raise platform.error("joints", f"expected distinct movable joints of the URDF; joints: {', '.join(info.joints)}")
+    kv = platform.raw("servo_velocity_gain", [1000.0] * len(joints))
+    if isinstance(kv, int | float) and not isinstance(kv, bool):
+        kv = [kv] * len(joints)
+    if not isinstance(kv, list) or len(kv) != len(joints):
+        raise platform.error("servo_velocity_gain", f"expected {len(joints)} numbers (one per platform joint)")
+    kv = tuple(number(v, platform.error, "servo_velocity_gain", positive, "> 0") for v in kv)
+    kp = platform.number("servo_position_gain", 20.0, check=non_negative, allowed="≥ 0 [1/s]")
+    platform.finish()
+    limits = top.table("limits", {})
+    max_torque = limits.number("max_torque", 5000.0, check=positive, allowed="> 0 [N m or N]")
+    max_velocity = limits.number("max_velocity", 25.0, check=positive, allowed="> 0 [rad/s or m/s]")
+    limits.finish()
     top.finish()
-    return RobotConfig(path, name, urdf, info, armature, home)
+    return RobotConfig(path, name, urdf, info, armature, home, tuple(joints), kv, kp, max_torque, max_velocity)
 
 
-def _joint_values(table: _Table, info: UrdfInfo, allowed: str) -> dict[str, float]:
+def _joint_values(table: Table, info: UrdfInfo, allowed: str) -> dict[str, float]:
     values: dict[str, float] = {}
     for joint in list(table.data):
         if joint not in info.joints:
@@ -312,17 +344,34 @@ class ControllerConfig:
 
 
 def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
-                    robot: RobotConfig | None = None) -> ControllerConfig:
-    """Load and validate a controller TOML file against the robot's URDF names."""
+                    robot: RobotConfig | None = None, overrides: dict | None = None,
+                    overrides_file: str | Path | None = None) -> ControllerConfig:
+    """Load and validate a controller TOML file against the robot's URDF names.
+
+    Args:
+        path: The controller TOML.
+        robot: The robot it controls (default: the default robot).
+        overrides: Optional ``{"controller": {key: value}, "task": {task name: {key: value}}}``
+            (a scenario's changes); overridden tables are validated and reported against
+            ``overrides_file``.
+    """
     path = Path(path)
     robot = robot if robot is not None else load_robot()
-    top = _Table(read_toml(path), path, "")
-    c = top.table("controller")
+    data = read_toml(path)
+    overrides = overrides or {}
+    ofile = Path(overrides_file) if overrides_file is not None else path
+    top = Table(data, path, "")
+    c_data = dict(top.raw("controller"))
+    c_file, c_key = path, "controller"
+    if overrides.get("controller"):
+        c_data.update(overrides["controller"])
+        c_file = ofile
+    c = Table(c_data, c_file, c_key)
     dt = c.number("dt", 0.001, check=lambda x: 0 < x <= 0.1, allowed="0 < dt ≤ 0.1 [s]")
     transition = c.string("transition", "smooth", TRANSITIONS)
     ratio = c.number("activation_width_ratio", 0.4, check=lambda x: 0 < x < 1, allowed="0 < h/δ < 1")
     disable_factor = c.number("disable_factor", 50.0, check=lambda x: 1 < x < math.inf, allowed="> 1")
-    fade_time = c.number("fade_time", 1.0, check=_non_negative, allowed="≥ 0 [s]")
+    fade_time = c.number("fade_time", 1.0, check=non_negative, allowed="≥ 0 [s]")
     nsc = c.boolean("null_space_compliance", False)
     mu_mode = c.string("mu_mode", "numeric", MU_MODES)
     mu_rate = c.number("mu_rate_limit", 200.0, check=lambda x: x > 0, allowed="> 0 [1/s²] (inf: off)")
@@ -331,20 +380,33 @@ def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
     raw_tasks = top.raw("task")
     if not isinstance(raw_tasks, list) or not raw_tasks:
         raise ConfigError(path, "task", "expected one or more [[task]] tables (highest priority first)")
-    tasks = tuple(_load_task(_Table(t, path, f"task[{k}]"), robot, ratio) for k, t in enumerate(raw_tasks, 1))
+    task_overrides = dict(overrides.get("task", {}))
+    known = [t.get("name") for t in raw_tasks if isinstance(t, dict)]
+    for name in task_overrides:
+        if name not in known:
+            raise ConfigError(ofile, f"task.{name}", f"no such task; tasks: {', '.join(map(str, known))}")
+    tasks = []
+    for k, t in enumerate(raw_tasks, 1):
+        name = t.get("name") if isinstance(t, dict) else None
+        if name in task_overrides:
+            table = Table({**t, **task_overrides[name]}, ofile, f"task.{name}")
+        else:
+            table = Table(t, path, f"task[{k}]")
+        tasks.append(_load_task(table, robot, ratio))
+    tasks = tuple(tasks)
     names = [t.name for t in tasks]
     for k, name in enumerate(names, 1):
         if names.index(name) != k - 1:
             raise ConfigError(path, f"task[{k}].name", f"{name!r} is used twice; task names must be unique")
     if nsc and (tasks[-1].kind != "posture" or tasks[-1].dim != len(robot.joint_names)):
-        raise ConfigError(path, "controller.null_space_compliance",
+        raise ConfigError(c_file, "controller.null_space_compliance",
                           "needs an n-DOF posture task on the lowest level (Section IV-C); "
                           f"the last task is {tasks[-1].name!r} ({tasks[-1].kind}, m = {tasks[-1].dim})")
     top.finish()
     return ControllerConfig(path, dt, transition, disable_factor, fade_time, nsc, mu_mode, mu_rate, tasks)
 
 
-def _load_task(t: _Table, robot: RobotConfig, default_ratio: float) -> TaskConfig:
+def _load_task(t: Table, robot: RobotConfig, default_ratio: float) -> TaskConfig:
     info = robot.urdf_info
     name = t.string("name")
     kind = t.string("kind", choices=tuple(TASK_KINDS))
@@ -369,7 +431,7 @@ def _load_task(t: _Table, robot: RobotConfig, default_ratio: float) -> TaskConfi
         assert dim is not None
     stiffness = _gains(t, "stiffness", dim, joints, "≥ 0 [N/m or Nm/rad]")
     damping = _gains(t, "damping", dim, joints, "≥ 0 [Ns/m or Nms/rad]")
-    max_refl = t.number("max_reflected_inertia", check=_positive,
+    max_refl = t.number("max_reflected_inertia", check=positive,
                         allowed="> 0 [kg for translations, kg m² for rotations]")
     ratio = t.number("activation_width_ratio", default_ratio, check=lambda x: 0 < x < 1, allowed="0 < h/δ < 1")
     impedance_only = t.boolean("impedance_only", False)
@@ -378,22 +440,22 @@ def _load_task(t: _Table, robot: RobotConfig, default_ratio: float) -> TaskConfi
     return TaskConfig(name, kind, frame, joints, stiffness, damping, max_refl, ratio, impedance_only, enabled)
 
 
-def _gains(t: _Table, key: str, dim: int, joints: tuple[str, ...] | None, allowed: str) -> tuple[float, ...]:
+def _gains(t: Table, key: str, dim: int, joints: tuple[str, ...] | None, allowed: str) -> tuple[float, ...]:
     """A gain: one number for all coordinates, an array of ``dim`` numbers, or (posture) a table
     ``{default = ..., <joint> = ...}``."""
     value = t.raw(key)
     if isinstance(value, dict):
         if joints is None:
             raise t.error(key, f"a table of per-joint values is only allowed for posture tasks; give {dim} numbers")
-        sub = _Table(value, t.file, t.path(key))
+        sub = Table(value, t.file, t.path(key))
         default = sub.number("default", math.nan, allowed=allowed) if sub.has("default") else None
         per_joint: dict[str, float] = {}
         for j in [k for k in value if k != "default"]:
             if j not in joints:
                 raise sub.error(j, f"not a joint of this posture task; joints: {', '.join(joints)}")
-            per_joint[j] = sub.number(j, check=_non_negative, allowed=allowed)
+            per_joint[j] = sub.number(j, check=non_negative, allowed=allowed)
         sub.finish()
-        if default is not None and not _non_negative(default):
+        if default is not None and not non_negative(default):
             raise sub.error("default", f"{default:g} is out of range; allowed: {allowed}")
         missing = [j for j in joints if j not in per_joint]
         if missing and default is None:
@@ -402,5 +464,5 @@ def _gains(t: _Table, key: str, dim: int, joints: tuple[str, ...] | None, allowe
     if isinstance(value, list):
         if len(value) != dim:
             raise t.error(key, f"expected {dim} numbers (one per task coordinate), got {len(value)}")
-        return tuple(_number(v, lambda _n, r: t.error(key, r), key, _non_negative, allowed) for v in value)
-    return (_number(value, t.error, key, _non_negative, allowed),) * dim
+        return tuple(number(v, lambda _n, r: t.error(key, r), key, non_negative, allowed) for v in value)
+    return (number(value, t.error, key, non_negative, allowed),) * dim

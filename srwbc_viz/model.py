@@ -54,3 +54,167 @@ class RobotModel:
         for name, value in values.items():
             q[self._idx[name]] = value
         return q
+
+
+# ------------------------------------------------------------------------------------------ MuJoCo
+
+
+def _quat_wxyz(R: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
+    return q
+
+
+def _composite_inertia(parts: list[tuple[float, np.ndarray, np.ndarray]]):
+    """Mass, centre of mass and inertia about it of rigidly joined parts (m, com, I about own com)."""
+    mass = sum(m for m, _, _ in parts)
+    if mass <= 0.0:
+        return 0.0, np.zeros(3), np.zeros((3, 3))
+    com = sum(m * c for m, c, _ in parts) / mass
+    inertia = np.zeros((3, 3))
+    for m, c, I in parts:
+        d = c - com
+        inertia += I + m * (d @ d * np.eye(3) - np.outer(d, d))
+    return mass, com, inertia
+
+
+class _MjBuilder:
+    """URDF (yourdfpy) → MjSpec bodies: a body per movable joint, fixed links merged into their body
+    (inertias combined, a site per link), massless single-joint links fused into their child body
+    (MuJoCo bodies with joints need mass), visual primitives as non-colliding geoms."""
+
+    TINY_MASS = 1e-6
+
+    def __init__(self, robot: RobotModel, spec):
+        import yourdfpy
+
+        self.robot = robot
+        self.spec = spec
+        self.urdf = yourdfpy.URDF.load(str(robot.config.urdf), load_meshes=False, build_scene_graph=False,
+                                       load_collision_meshes=False)
+        self.links = {link.name: link for link in self.urdf.robot.links}
+        self.children: dict[str, list] = {name: [] for name in self.links}
+        for joint in self.urdf.robot.joints:
+            self.children[joint.parent].append(joint)
+        child_links = {j.child for j in self.urdf.robot.joints}
+        self.root = next(name for name in self.links if name not in child_links)
+        self.materials = {m.name: m for m in self.urdf.robot.materials}
+        self.parts: dict[int, list] = {}
+        self.bodies: dict[int, object] = {}
+        self.fused_links: list[str] = []
+
+    def build(self) -> None:
+        world = self.spec.worldbody
+        self.bodies[id(world)] = world
+        self.parts[id(world)] = []
+        self._attach(self.root, world, np.eye(4))
+        for key, body in self.bodies.items():
+            if body is world:
+                continue
+            mass, com, inertia = _composite_inertia(self.parts[key])
+            if mass <= 0.0:
+                import warnings
+
+                warnings.warn(f"MuJoCo body {body.name!r} has no mass; giving it {self.TINY_MASS} kg", stacklevel=2)
+                mass, com, inertia = self.TINY_MASS, np.zeros(3), self.TINY_MASS * 1e-3 * np.eye(3)
+            body.explicitinertial = True
+            body.mass = mass
+            body.ipos = com
+            body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
+                                inertia[1, 2]]
+
+    def _massless(self, name: str) -> bool:
+        link = self.links[name]
+        return (link.inertial is None or link.inertial.mass <= 0.0) and not link.visuals
+
+    def _attach(self, name: str, body, T_body_link: np.ndarray) -> None:
+        """Put link ``name`` rigidly into ``body`` at T_body_link, then its children."""
+        import mujoco
+
+        link = self.links[name]
+        site = body.add_site(name=name, pos=T_body_link[:3, 3], quat=_quat_wxyz(T_body_link[:3, :3]))
+        site.group = 5
+        if link.inertial is not None and link.inertial.mass > 0.0:
+            T = T_body_link @ (link.inertial.origin if link.inertial.origin is not None else np.eye(4))
+            R = T[:3, :3]
+            self.parts[id(body)].append((link.inertial.mass, T[:3, 3], R @ link.inertial.inertia @ R.T))
+        for k, visual in enumerate(link.visuals):
+            self._visual(body, T_body_link @ (visual.origin if visual.origin is not None else np.eye(4)),
+                         visual, f"{name}_visual_{k}")
+        for joint in self.children[name]:
+            T_child = T_body_link @ (joint.origin if joint.origin is not None else np.eye(4))
+            if joint.type == "fixed":
+                self._attach(joint.child, body, T_child)
+            else:
+                self._movable(joint, body, T_child)
+        del mujoco
+
+    def _movable(self, joint, parent, T_parent_child: np.ndarray) -> None:
+        """A body for the child of a movable joint; massless single-joint links are fused downwards."""
+        import mujoco
+
+        chain = [(joint, np.eye(4))]  # joints of this body, each with its frame in the body frame
+        child = joint.child
+        while self._massless(child) and len(self.children[child]) == 1 and self.children[child][0].type != "fixed":
+            nxt = self.children[child][0]
+            T = nxt.origin if nxt.origin is not None else np.eye(4)
+            Tinv = np.linalg.inv(T)
+            chain = [(j, Tinv @ Tj) for j, Tj in chain] + [(nxt, np.eye(4))]
+            T_parent_child = T_parent_child @ T
+            self.fused_links.append(child)
+            child = nxt.child
+        body = parent.add_body(name=child, pos=T_parent_child[:3, 3], quat=_quat_wxyz(T_parent_child[:3, :3]))
+        self.bodies[id(body)] = body
+        self.parts[id(body)] = []
+        armature = self.robot.config.armature
+        for j, Tj in chain:
+            jtype = mujoco.mjtJoint.mjJNT_HINGE if j.type == "revolute" else mujoco.mjtJoint.mjJNT_SLIDE
+            axis = Tj[:3, :3] @ (np.asarray(j.axis, dtype=float) if j.axis is not None else np.array([1.0, 0, 0]))
+            body.add_joint(name=j.name, type=jtype, pos=Tj[:3, 3], axis=axis, armature=armature.get(j.name, 0.0),
+                           limited=mujoco.mjtLimited.mjLIMITED_FALSE)
+        self._attach(child, body, np.eye(4))
+
+    def _visual(self, body, T: np.ndarray, visual, name: str) -> None:
+        import mujoco
+
+        g = visual.geometry
+        if g.box is not None:
+            kind, size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(g.box.size, dtype=float) / 2
+        elif g.cylinder is not None:
+            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [g.cylinder.radius, g.cylinder.length / 2, 0]
+        elif g.sphere is not None:
+            kind, size = mujoco.mjtGeom.mjGEOM_SPHERE, [g.sphere.radius, 0, 0]
+        else:
+            return  # meshes are for the viewer; the MuJoCo world has no contacts
+        geom = body.add_geom(name=name, type=kind, size=size, pos=T[:3, 3], quat=_quat_wxyz(T[:3, :3]))
+        geom.contype = 0
+        geom.conaffinity = 0
+        geom.group = 1
+        geom.rgba = self._rgba(visual)
+
+    def _rgba(self, visual) -> np.ndarray:
+        material = visual.material
+        if material is not None and material.color is None and material.name in self.materials:
+            material = self.materials[material.name]
+        if material is not None and material.color is not None:
+            return np.asarray(material.color.rgba, dtype=float)
+        return np.array([0.7, 0.7, 0.7, 1.0])
+
+
+def _robot_mujoco_spec(robot: RobotModel):
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.modelname = robot.config.name
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.autolimits = False
+    _MjBuilder(robot, spec).build()
+    return spec
+
+
+RobotModel.mujoco_spec = _robot_mujoco_spec  # type: ignore[attr-defined]
+RobotModel.mujoco_spec.__doc__ = """MjSpec of the robot alone: bodies, joints (armature from the config,
+no limits), composite inertias, a site per URDF link (named as the link), visual primitives without
+contacts. The simulation adds floor, light and actuators."""

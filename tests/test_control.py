@@ -492,3 +492,49 @@ def test_task_jacobians_and_their_derivatives_match_finite_differences(make_cont
 def test_controller_params_reject_bad_values():
     with pytest.raises(Exception, match="transition"):
         ControllerParams(transition="soft")
+
+
+def test_log3_matches_pinocchio_including_near_0_and_pi():
+    """The kernel's rotation error log(R) agrees with Pinocchio's log3, also at tiny angles and near π."""
+    rng = np.random.default_rng(5)
+    out = np.zeros(3)
+    for angle in [0.0, 1e-9, 1e-5, 0.3, 2.0, np.pi - 1e-3, np.pi - 1e-6, np.pi]:
+        for _ in range(5):
+            axis = rng.standard_normal(3)
+            axis /= np.linalg.norm(axis)
+            R = pin.exp3(angle * axis)
+            kernel.log3(R, out)
+            expected = pin.log3(R)
+            if angle > np.pi - 1e-5:  # ±axis·π are the same rotation
+                assert np.allclose(pin.exp3(out), R, atol=1e-6) and np.linalg.norm(out) == pytest.approx(angle, abs=1e-6)
+            else:
+                assert np.allclose(out, expected, atol=1e-10), (angle, out, expected)
+
+
+def test_fused_task_errors_equal_the_task_methods(make_controller, random_states):
+    """The controller's fused error kernel gives each task's own ``error`` (x̃ of tasks.py)."""
+    ctrl = make_controller()
+    rng = np.random.default_rng(6)
+    for q, dq in random_states[:6]:
+        ctrl.dyn.update(q, dq)
+        for i, task in enumerate(ctrl.tasks):
+            x = task.current(ctrl.dyn, q)
+            x = pin.exp3(rng.normal(0, 1.0, 3)) @ x if task.kind == "rotation" else x + rng.normal(0, 0.5, task.dim)
+            ctrl.set_reference(i, x)
+        _tau, diag = ctrl.step(q, dq, 0.0)
+        for i, task in enumerate(ctrl.tasks):
+            out = np.zeros(task.dim)
+            task.error(ctrl.dyn, q, out)
+            assert np.allclose(diag.error[ctrl.offsets[i]:ctrl.offsets[i + 1]], out, atol=1e-12), task.name
+
+
+def test_forward_dynamics_matches_pinocchio_aba(make_controller, random_states, robot):
+    """The controller's q̈ = M⁻¹(τ + τ^ext − C q̇ − g) (with its Cholesky factor) equals Pinocchio's ABA."""
+    ctrl = make_controller()
+    data = robot.pin_model.createData()
+    rng = np.random.default_rng(8)
+    for q, dq in random_states[:6]:
+        tau, _ = ctrl.step(q, dq, 0.0)
+        tau_ext = rng.normal(0, 5, robot.n)
+        assert np.allclose(ctrl.forward_dynamics(tau, tau_ext), pin.aba(robot.pin_model, data, q, dq, tau + tau_ext),
+                           atol=1e-8)

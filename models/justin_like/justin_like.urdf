@@ -52,7 +52,7 @@
     <inertial>
       <origin xyz="0 0 0.25" rpy="0 0 0"/>
       <mass value="2"/>
-      <inertia ixx="0.2" ixy="0" ixz="0" iyy="0.2" iyz="0" izz="0.8"/>
+      <inertia ixx="0.5" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.8"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.25" rpy="0 0 0"/>

@@ -78,10 +78,9 @@ class Decomposition:
     Level i (0-based) of the stacked arrays is ``off[i]:off[i+1]``; see :mod:`kernel`.
     """
 
-    def __init__(self, off, J, M, L, Jbar, Jsh, Ublk, sig, act, V, rank):
+    def __init__(self, off, J, M, L, Jsh, Ublk, sig, act, V, rank):
         self.off, self.J, self.M, self.L = off, J, M, L
-        self.Jbar_all, self.Jsharp_all, self.Ublk, self.sig, self.act, self.V_all, self.rank = (
-            Jbar, Jsh, Ublk, sig, act, V, rank)
+        self.Jsharp_all, self.Ublk, self.sig, self.act, self.V_all, self.rank = Jsh, Ublk, sig, act, V, rank
 
     @property
     def levels(self) -> int:
@@ -91,8 +90,15 @@ class Decomposition:
         return slice(self.off[i], self.off[i + 1])
 
     def Jbar(self, i: int) -> np.ndarray:
-        """Shaped prioritized Jacobian J̄ᵢ (18a)."""
-        return self.Jbar_all[self._s(i)]
+        """Shaped prioritized Jacobian J̄ᵢ = Uᵢ AΣ Vᵢᵀ Lᵀ (18a)."""
+        k = self.rank[i]
+        U, V = self.U(i), self.V(i)
+        return (U * (self.activation(i)[:k] * self.sigma(i)[:k])) @ V.T @ self.L.T
+
+    @property
+    def Jbar_all(self) -> np.ndarray:
+        """Stacked J̄ (Σm, n)."""
+        return np.vstack([self.Jbar(i) for i in range(self.levels)])
 
     def Jsharp(self, i: int) -> np.ndarray:
         """Shaped WGI J̄ᵢ^# (18a)."""
@@ -260,8 +266,10 @@ class Controller:
         self._fade_to = self._fade_s.copy()
         self._fade_t0 = np.full(r, math.nan)
         self._thresholds_dirty = True
+        self._fading = False
         self._update_thresholds(0.0)
         self._t_prev: float | None = None
+        self._missing_references = True
 
     @classmethod
     def from_config(cls, model: pin.Model, config) -> Controller:
@@ -287,6 +295,8 @@ class Controller:
         self.msum = msum
         self._J = np.zeros((msum, n))
         self._Jdot = np.zeros((msum, n))
+        self._J_ref = np.zeros((msum, n))  # at the reference configuration
+        self._Jdot_ref = np.zeros((msum, n))
         self._xerr = np.zeros(msum)
         self._xd_des = np.zeros(msum)
         self._xdd_des = np.zeros(msum)
@@ -300,19 +310,29 @@ class Controller:
             self._Dbar[s, s] = t.damping
             if isinstance(t, PostureTask):  # constant Jacobian: fill once
                 t.jacobian(None, self._J[s])
+                t.jacobian(None, self._J_ref[s])
         frame_tasks = [i for i, t in enumerate(self.tasks) if isinstance(t, FrameTask)]
         self._frame_dst = np.array([self.offsets[i] + k for i in frame_tasks for k in range(self.tasks[i].dim)],
                                    dtype=np.int64)
         self._frame_src = np.array([6 * self.tasks[i].slot + row for i in frame_tasks for row in self.tasks[i].rows],
                                    dtype=np.int64)
         self._custom = [i for i, t in enumerate(self.tasks) if not isinstance(t, FrameTask | PostureTask)]
+        # fused task errors (kernel.task_errors) for the built-in kinds
+        self._kind = np.array([t.kernel_kind for t in self.tasks], dtype=np.int64)
+        self._slot = np.array([t.slot if isinstance(t, FrameTask) else -1 for t in self.tasks], dtype=np.int64)
+        self._qidx = np.zeros(msum, dtype=np.int64)
+        for i, t in enumerate(self.tasks):
+            if isinstance(t, PostureTask):
+                self._qidx[self.offsets[i]:self.offsets[i + 1]] = t.index
+        self._ref_vec = np.zeros(msum)
+        self._ref_rot = np.tile(np.eye(3), (r, 1, 1))
+        self._custom_errors = [i for i, t in enumerate(self.tasks) if t.kernel_kind == kernel.KIND_OTHER]
         self._ff_on = np.array([not t.impedance_only for t in self.tasks])
         self._dyn_on = self._ff_on.copy()
         self._delta = np.zeros(r)
         self._width = np.zeros(r)
         self._L = np.zeros((n, n))
         self._Linv = np.zeros((n, n))
-        self._Jbar = np.zeros((msum, n))
         self._Jsh = np.zeros((n, msum))
         self._Jsh_prev = np.zeros((n, msum))
         self._Jsh_dot = np.zeros((n, msum))
@@ -343,14 +363,55 @@ class Controller:
     def task(self, task: str | int) -> Task:
         return self.tasks[self.index(task)]
 
-    def set_reference(self, task: str | int, position, velocity=None, acceleration=None) -> None:
-        """Set x_des, ẋ_des, ẍ_des of a task (velocity and acceleration default to zero)."""
-        i = self.index(task)
+    def set_reference(self, task: str | int, position, velocity=None, acceleration=None, *,
+                      validate: bool = True) -> None:
+        """Set x_des, ẋ_des, ẍ_des of a task (velocity and acceleration default to zero).
+
+        ``validate=False`` skips the shape and rotation checks, for trusted callers that set every
+        task's reference at 1 kHz (e.g. from forward kinematics of a joint trajectory).
+        """
+        i = self.index(task) if validate else task
         t = self.tasks[i]
-        t.reference = t.make_reference(position, velocity, acceleration)
         s = slice(self.offsets[i], self.offsets[i + 1])
-        self._xd_des[s] = t.reference.velocity
-        self._xdd_des[s] = t.reference.acceleration
+        if validate or t.reference is None:
+            t.reference = t.make_reference(position, velocity, acceleration)
+            self._xd_des[s] = t.reference.velocity
+            self._xdd_des[s] = t.reference.acceleration
+        else:
+            t.reference.position = position
+            self._xd_des[s] = 0.0 if velocity is None else velocity
+            self._xdd_des[s] = 0.0 if acceleration is None else acceleration
+        t.reference.velocity = self._xd_des[s]
+        t.reference.acceleration = self._xdd_des[s]
+        self._pack_position(i, s, t.reference.position)
+
+    def _pack_position(self, i: int, s: slice, position: np.ndarray) -> None:
+        if self.tasks[i].kernel_kind == kernel.KIND_ROTATION:
+            self._ref_rot[i] = position
+        elif self.tasks[i].kernel_kind != kernel.KIND_OTHER:
+            self._ref_vec[s] = position
+
+    def set_references_from_configuration(self, q_ref, dq_ref, ddq_ref) -> None:
+        r"""Every task's reference from one sample of a joint-space trajectory, by forward kinematics
+        (as the paper does, Section V): x_des = f(q_ref), ẋ_des = J q̇_ref, ẍ_des = J q̈_ref + J̇ q̇_ref;
+        the posture task's is q_ref itself. The references are therefore mutually compatible."""
+        aux = self._aux
+        aux.update_kinematics(q_ref, dq_ref)
+        J, Jd = self._J_ref, self._Jdot_ref
+        self._fill(aux, J, Jd)
+        np.matmul(J, dq_ref, out=self._xd_des)
+        np.matmul(J, ddq_ref, out=self._xdd_des)
+        self._xdd_des += Jd @ dq_ref
+        for i, task in enumerate(self.tasks):
+            s = slice(self.offsets[i], self.offsets[i + 1])
+            position = task.current(aux, q_ref)
+            if task.reference is None:
+                task.reference = task.make_reference(position, self._xd_des[s], self._xdd_des[s])
+            else:
+                task.reference.position = position
+            task.reference.velocity = self._xd_des[s]
+            task.reference.acceleration = self._xdd_des[s]
+            self._pack_position(i, s, position)
 
     def set_enabled(self, task: str | int, enabled: bool) -> None:
         """Enable or disable a task by fading its threshold (δ ↔ δ·disable_factor) over fade_time.
@@ -363,6 +424,7 @@ class Controller:
         self._fade_from[i] = self._fade_s[i]
         self._fade_to[i] = 0.0 if enabled else 1.0
         self._fade_t0[i] = math.nan  # starts at the next step
+        self._fading = True
 
     def set_max_reflected_inertia(self, task: str | int, value: float) -> None:
         """Threshold in physical units: δ = 1/sqrt(value) [kg or kg m²]."""
@@ -414,9 +476,9 @@ class Controller:
     # ------------------------------------------------------------------------------------ stepping
     def _update_thresholds(self, t: float) -> None:
         """Effective δᵢ = δᵢ·disable_factor^sᵢ(t) and hᵢ = ratio·δᵢ, sᵢ ramping 0 ↔ 1 on enable/disable."""
-        fading = self._fade_s != self._fade_to
-        if not (self._thresholds_dirty or fading.any()):
+        if not (self._thresholds_dirty or self._fading):
             return
+        fading = self._fade_s != self._fade_to
         T = self.params.fade_time
         for i in np.flatnonzero(fading):
             if math.isnan(self._fade_t0[i]):
@@ -429,6 +491,7 @@ class Controller:
             self._delta[i] = delta
             self._width[i] = task.activation_width_ratio * delta
         self._thresholds_dirty = False
+        self._fading = bool(np.any(self._fade_s != self._fade_to))
 
     def _fill(self, dyn: RobotDynamics, J: np.ndarray, Jdot: np.ndarray | None) -> None:
         """Task Jacobians (and J̇) of the variable tasks into the stacked arrays."""
@@ -461,14 +524,20 @@ class Controller:
             raise SrwbcError(f"q and dq must have shape ({self.n},), got {q.shape} and {dq.shape}")
         dyn = self.dyn
         dyn.update(q, dq)
+        self._dq_last = dq
         self._fill(dyn, self._J, self._Jdot)
-        for i, task in enumerate(self.tasks):
-            if task.reference is None:
-                self.set_reference(i, task.current(dyn, q))
-            task.error(dyn, q, self._views[i][2])
+        if self._missing_references:
+            for i, task in enumerate(self.tasks):
+                if task.reference is None:
+                    self.set_reference(i, task.current(dyn, q))
+            self._missing_references = False
+        kernel.task_errors(self._kind, self._slot, self.offsets, dyn.R, dyn.p, q, self._qidx, self._ref_vec,
+                           self._ref_rot, self._xerr)
+        for i in self._custom_errors:
+            self.tasks[i].error(dyn, q, self._views[i][2])
         self._update_thresholds(t)
         kernel.decompose(dyn.M, self._J, self.offsets, self._delta, self._width, self._mode, self._L,
-                         self._Linv, self._Jbar, self._Jsh, self._Ublk, self._sig, self._act, self._V,
+                         self._Linv, self._Jsh, self._Ublk, self._sig, self._act, self._V,
                          self._rank, self._Rwarm)
         if self.params.mu_mode == "exact":
             self._Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
@@ -480,7 +549,7 @@ class Controller:
         self._t_prev = t
         fx = self._stack_fext(f_ext)
         tx = self._zeros_n if tau_ext is None else np.asarray(tau_ext, dtype=float)
-        kernel.control_law(dyn.M, dyn.C, dyn.g, self._J, self._Jdot, self.offsets, self._Jbar, self._Jsh,
+        kernel.control_law(dyn.M, dyn.C, dyn.g, self._J, self._Jdot, self.offsets, self._L, self._V, self._Jsh,
                            self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
                            self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
                            self.params.null_space_compliance, self._tau, self._F, self._xdt)
@@ -505,11 +574,17 @@ class Controller:
             raise SrwbcError(f"f_ext must have shape ({self.msum},) or be a mapping task -> force")
         return arr
 
+    def forward_dynamics(self, tau, tau_ext=None) -> np.ndarray:
+        r"""q̈ = M⁻¹(τ + τ^ext − C q̇ − g) of the model at the last step's state (reuses its M = L Lᵀ)."""
+        total = np.asarray(tau, dtype=float) if tau_ext is None else np.asarray(tau, dtype=float) + tau_ext
+        out = np.empty(self.n)
+        kernel.forward_dynamics(self._L, self.dyn.C, self.dyn.g, self._dq_last, total, out)
+        return out
+
     # ---------------------------------------------------------------------------- introspection
     def decomposition(self) -> Decomposition:
         """The decomposition of the last step (copies)."""
-        return Decomposition(self.offsets, self._J.copy(), self.dyn.M.copy(), self._L.copy(), self._Jbar.copy(),
-                             self._Jsh.copy(), self._Ublk.copy(), self._sig.copy(), self._act.copy(),
+        return Decomposition(self.offsets, self._J.copy(), self.dyn.M.copy(), self._L.copy(), self._Jsh.copy(), self._Ublk.copy(), self._sig.copy(), self._act.copy(),
                              self._V.copy(), self._rank.copy())
 
     def decompose_at(self, q) -> Decomposition:
@@ -520,13 +595,13 @@ class Controller:
         J = self._J.copy()
         self._fill(aux, J, None)
         n, msum, r = self.n, self.msum, len(self.tasks)
-        out = dict(L=np.zeros((n, n)), Linv=np.zeros((n, n)), Jbar=np.zeros((msum, n)), Jsh=np.zeros((n, msum)),
+        out = dict(L=np.zeros((n, n)), Linv=np.zeros((n, n)), Jsh=np.zeros((n, msum)),
                    Ublk=np.zeros((msum, msum)), sig=np.zeros(msum), act=np.zeros(msum), V=np.zeros((n, msum)),
                    rank=np.zeros(r, dtype=np.int64))
         kernel.decompose(aux.M, J, self.offsets, self._delta, self._width, self._mode, out["L"], out["Linv"],
-                         out["Jbar"], out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"],
+                         out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"],
                          np.eye(msum))
-        return Decomposition(self.offsets, J, aux.M.copy(), out["L"], out["Jbar"], out["Jsh"], out["Ublk"],
+        return Decomposition(self.offsets, J, aux.M.copy(), out["L"], out["Jsh"], out["Ublk"],
                              out["sig"], out["act"], out["V"], out["rank"])
 
     def jsharp_derivative_exact(self, q, dq, h: float = _EXACT_MU_STEP) -> np.ndarray:

@@ -7,11 +7,10 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
+from srwbc_viz.control import kernel
 from srwbc_viz.errors import InvalidTask
 
 __all__ = ["RobotDynamics"]
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class RobotDynamics:
@@ -45,6 +44,11 @@ class RobotDynamics:
                 raise InvalidTask(f"frame {name!r} is not in the model; frames: {frames}")
             self.frame_ids.append(model.getFrameId(name))
         nf = len(self.frame_ids)
+        self.support = np.zeros((nf, self.n), dtype=np.int64)  # joints moving each frame
+        for f, fid in enumerate(self.frame_ids):
+            for j in model.supports[model.frames[fid].parentJoint]:
+                if j > 0:
+                    self.support[f, model.joints[j].idx_v] = 1
         self.M = np.zeros((self.n, self.n))
         self.C = np.zeros((self.n, self.n))
         self.g = np.zeros(self.n)
@@ -52,30 +56,35 @@ class RobotDynamics:
         self.dJ6 = np.zeros((nf, 6, self.n))
         self.R = np.zeros((nf, 3, 3))
         self.p = np.zeros((nf, 3))
+        self._zeros = np.zeros(self.n)
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """All terms at (q, q̇)."""
         model, data = self.model, self.data
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        self._frames(with_dot=True)
+        self._frames(True, dq)
         self.M[:] = pin.crba(model, data, q)
         self.C[:] = pin.computeCoriolisMatrix(model, data, q, dq)
         self.g[:] = pin.computeGeneralizedGravity(model, data, q)
+
+    def update_kinematics(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Only frame poses, Jacobians and their time derivatives at (q, q̇) (no M, C, g)."""
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
+        self._frames(True, dq)
 
     def update_position(self, q: np.ndarray) -> None:
         """Only M, frame poses and Jacobians at q (what the decomposition (8)–(18) needs)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        self._frames(with_dot=False)
+        self._frames(False)
         self.M[:] = pin.crba(model, data, q)
 
-    def _frames(self, with_dot: bool) -> None:
+    def _frames(self, with_dot: bool, dq: np.ndarray | None = None) -> None:
         model, data = self.model, self.data
         pin.updateFramePlacements(model, data)
         for k, fid in enumerate(self.frame_ids):
-            self.J6[k] = pin.getFrameJacobian(model, data, fid, _LWA)
-            if with_dot:
-                self.dJ6[k] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
             placement = data.oMf[fid]
             self.R[k] = placement.rotation
             self.p[k] = placement.translation
+        kernel.frame_jacobians(data.J, data.dJ if with_dot else data.J, self._zeros if dq is None else dq, self.p,
+                               self.support, self.J6, self.dJ6, with_dot)

@@ -19,7 +19,7 @@ Level data is stored stacked, level i in rows/columns off[i]:off[i+1] ("its bloc
   sig, act (Σm,)       σᵢ,ₖ descending and aᵢ(σᵢ,ₖ) (17); zero where k ≥ rank
   Ublk (Σm, Σm)        Uᵢ in the diagonal block of level i
   V (n, Σm)            Vᵢ in the block's columns
-  Jbar (Σm, n)         shaped J̄ᵢ = Uᵢ Aᵢ Σᵢ Vᵢᵀ Lᵀ (18a)
+  (shaped J̄ᵢ = Uᵢ Aᵢ Σᵢ Vᵢᵀ Lᵀ (18a) is applied in this factored form, never formed)
   Jsh (n, Σm)          shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)
 Every level matrix of the control law is Uᵢ f(Σ, A) Uᵢᵀ and is applied to vectors in that form:
   Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A² Σ⁻² Uᵢᵀ,   Λᵢ^# = J̄ᵢ M⁻¹ J̄ᵢᵀ = Uᵢ A² Σ² Uᵢᵀ   ((13) with the shaped
@@ -33,6 +33,11 @@ import numpy as np
 
 __all__ = [
     "DLS",
+    "KIND_OTHER",
+    "KIND_PLATFORM",
+    "KIND_POSTURE",
+    "KIND_ROTATION",
+    "KIND_TRANSLATION",
     "HARD",
     "SMOOTH",
     "activation",
@@ -41,8 +46,13 @@ __all__ = [
     "control_law",
     "decompose",
     "differentiate_jsharp",
+    "forward_dynamics",
+    "frame_jacobians",
+    "log3",
     "lower_inverse",
     "svd_rows",
+    "task_errors",
+    "wrap_angle",
 ]
 
 SMOOTH, HARD, DLS = 0, 1, 2
@@ -54,7 +64,9 @@ RANGE_ATOL = 1e-10
 #: an orthonormal basis of range(Pᵢ₋₁), of dimension d = rank(Pᵢ₋₁), when d < mᵢ.
 SMALL_LEVEL = 6
 
-_jit = nb.njit(cache=True, nogil=True)
+# reassociation/contraction let the short dot products vectorize; no finite-math assumptions (NaN and
+# inf still propagate, so a diverging state stays visible).
+_jit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"})
 
 # Coefficient kinds of level operators Uᵢ diag(c) Uᵢᵀ.
 _LAMBDA, _LAMBDA_PINV, _PROJ, _GAMMA = 0, 1, 2, 3
@@ -79,6 +91,126 @@ def activation(sigma: float, delta: float, width: float, mode: int) -> float:
         return 1.0 if sigma >= delta else 0.0
     lam = delta - 0.5 * width
     return sigma * sigma / (sigma * sigma + lam * lam)
+
+
+# Task kinds with errors computed in the kernel (tasks.py documents the coordinates).
+KIND_PLATFORM, KIND_TRANSLATION, KIND_ROTATION, KIND_POSTURE, KIND_OTHER = 0, 1, 2, 3, -1
+
+
+@_jit
+def frame_jacobians(Jw, dJw, dq, p, support, J6, dJ6, with_dot):
+    r"""LOCAL_WORLD_ALIGNED Jacobians of frames from the joints' WORLD Jacobian (Pinocchio's data.J).
+
+    data.J gives the spatial velocity at the world origin: v_O = J_lin q̇, ω = J_ang q̇. A frame at
+    p moves with v_p = v_O + ω × p, so J_p = [J_lin − [p]× J_ang; J_ang] on the joints supporting the
+    frame (``support[f, k]`` ≠ 0), and J̇_p = [J̇_lin − [p]× J̇_ang + J_ang × ṗ ...] with ṗ = J_p,lin q̇:
+    d/dt (J_ang × p) = J̇_ang × p + J_ang × ṗ.
+    """
+    nf, n = support.shape
+    for f in range(nf):
+        px, py, pz = p[f, 0], p[f, 1], p[f, 2]
+        vx = 0.0
+        vy = 0.0
+        vz = 0.0
+        for k in range(n):
+            if support[f, k] == 0:
+                for a in range(6):
+                    J6[f, a, k] = 0.0
+                    dJ6[f, a, k] = 0.0
+                continue
+            wx, wy, wz = Jw[3, k], Jw[4, k], Jw[5, k]
+            J6[f, 0, k] = Jw[0, k] + wy * pz - wz * py
+            J6[f, 1, k] = Jw[1, k] + wz * px - wx * pz
+            J6[f, 2, k] = Jw[2, k] + wx * py - wy * px
+            J6[f, 3, k] = wx
+            J6[f, 4, k] = wy
+            J6[f, 5, k] = wz
+            vx += J6[f, 0, k] * dq[k]
+            vy += J6[f, 1, k] * dq[k]
+            vz += J6[f, 2, k] * dq[k]
+        if not with_dot:
+            continue
+        for k in range(n):
+            if support[f, k] == 0:
+                continue
+            wx, wy, wz = Jw[3, k], Jw[4, k], Jw[5, k]
+            ax, ay, az = dJw[3, k], dJw[4, k], dJw[5, k]
+            dJ6[f, 0, k] = dJw[0, k] + ay * pz - az * py + wy * vz - wz * vy
+            dJ6[f, 1, k] = dJw[1, k] + az * px - ax * pz + wz * vx - wx * vz
+            dJ6[f, 2, k] = dJw[2, k] + ax * py - ay * px + wx * vy - wy * vx
+            dJ6[f, 3, k] = ax
+            dJ6[f, 4, k] = ay
+            dJ6[f, 5, k] = az
+
+
+@_jit
+def log3(R: np.ndarray, out: np.ndarray) -> None:
+    """Rotation vector ω with exp([ω]×) = R (angle in [0, π]), robust near 0 and π."""
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    c = min(1.0, max(-1.0, c))
+    theta = np.arccos(c)
+    wx = 0.5 * (R[2, 1] - R[1, 2])
+    wy = 0.5 * (R[0, 2] - R[2, 0])
+    wz = 0.5 * (R[1, 0] - R[0, 1])  # (wx, wy, wz) = sin θ · axis
+    if theta < 1e-4:
+        f = 1.0 + theta * theta / 6.0
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    elif theta < np.pi - 1e-4:
+        f = theta / np.sin(theta)
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    else:  # near π: axis from a aᵀ = ((R + Rᵀ)/2 − cos θ I)/(1 − cos θ)
+        k = 0
+        for i in range(1, 3):
+            if R[i, i] > R[k, k]:
+                k = i
+        a = np.empty(3)
+        for i in range(3):
+            a[i] = 0.5 * (R[i, k] + R[k, i]) - (c if i == k else 0.0)
+        norm = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        sign = 1.0 if a[0] * wx + a[1] * wy + a[2] * wz >= 0.0 else -1.0
+        for i in range(3):
+            out[i] = sign * theta * a[i] / norm
+
+
+@_jit
+def wrap_angle(x: float) -> float:
+    """x wrapped to [−π, π)."""
+    return (x + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@_jit
+def task_errors(kind, slot, off, R, p, q, qidx, ref_vec, ref_rot, out):
+    r"""x̃ᵢ = xᵢ − xᵢ,des of every task of a kernel kind (see tasks.py); others are left as they are.
+
+    R (F, 3, 3), p (F, 3): frame rotations and positions; qidx: per stacked coordinate the joint
+    index of posture rows; ref_vec (Σm,) vector references, ref_rot (r, 3, 3) rotation references.
+    """
+    Rt = np.empty((3, 3))
+    w = np.empty(3)
+    for i in range(kind.shape[0]):
+        o = off[i]
+        k = kind[i]
+        f = slot[i]
+        if k == KIND_TRANSLATION:
+            for a in range(3):
+                out[o + a] = p[f, a] - ref_vec[o + a]
+        elif k == KIND_ROTATION:
+            for a in range(3):
+                for b in range(3):
+                    acc = 0.0
+                    for c in range(3):
+                        acc += R[f, a, c] * ref_rot[i, b, c]
+                    Rt[a, b] = acc
+            log3(Rt, w)
+            for a in range(3):
+                out[o + a] = w[a]
+        elif k == KIND_PLATFORM:
+            out[o] = p[f, 0] - ref_vec[o]
+            out[o + 1] = p[f, 1] - ref_vec[o + 1]
+            out[o + 2] = wrap_angle(np.arctan2(R[f, 1, 0], R[f, 0, 0]) - ref_vec[o + 2])
+        elif k == KIND_POSTURE:
+            for a in range(off[i + 1] - o):
+                out[o + a] = q[qidx[o + a]] - ref_vec[o + a]
 
 
 @_jit
@@ -245,7 +377,7 @@ def _range_basis(P: np.ndarray, QT: np.ndarray) -> int:
 
 
 @_jit
-def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank, Rwarm):
+def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, rank, Rwarm):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
     Args:
@@ -254,7 +386,7 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
         off: Level offsets (r + 1,) into the stacked task coordinates.
         delta, width: Per level δᵢ and hᵢ (r,).
         mode: SMOOTH, HARD or DLS.
-        L, Linv, Jbar, Jsh, Ublk, sig, act, V, rank: outputs, see the module docstring.
+        L, Linv, Jsh, Ublk, sig, act, V, rank: outputs, see the module docstring.
         Rwarm: (Σm, Σm) block-diagonal orthogonal matrices, in: the left singular vectors of the
             previous call (a warm start: the rotations left to do are small), out: this call's.
             Only affects speed; identity blocks are a valid cold start.
@@ -265,20 +397,21 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
     cholesky(M, L)
     lower_inverse(L, Linv)
     LinvT = Linv.T.copy()  # L⁻ᵀ, upper triangular, contiguous rows
-    # Ĵ⁰ = J L⁻ᵀ: Ĵ⁰[a, c] = Σ_{k ≤ c} J[a, k] L⁻¹[c, k]
-    Jh0 = np.empty((msum, n))
+    # Ĵ⁰ = J L⁻ᵀ: row a is Σ_k J[a, k] (row k of L⁻ᵀ), over the nonzero entries of J (a task moves
+    # only the joints that carry its frame; a posture row has a single one)
+    Jh0 = np.zeros((msum, n))
     for a in range(msum):
-        for c in range(n):
-            acc = 0.0
-            for k in range(c + 1):
-                acc += J[a, k] * Linv[c, k]
-            Jh0[a, c] = acc
+        for k in range(n):
+            jak = J[a, k]
+            if jak == 0.0:
+                continue
+            for c in range(k, n):
+                Jh0[a, c] += jak * LinvT[k, c]
     P = np.eye(n)
     Ublk[:, :] = 0.0
     V[:, :] = 0.0
     sig[:] = 0.0
     act[:] = 0.0
-    Jbar[:, :] = 0.0
     Jsh[:, :] = 0.0
     w = np.empty(n)
     live = np.empty(n, dtype=np.int64)
@@ -355,25 +488,13 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
         rank[i] = p
         for j in range(p):
             act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
-        # Shaped J̄ᵢ = (Uᵢ AΣ Vᵢᵀ) Lᵀ and J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ)   (18a), over directions with a > 0
+        # Shaped J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ) (18a), over directions with a > 0 (J̄ᵢ = Uᵢ AΣ Vᵢᵀ Lᵀ is
+        # only ever applied in factored form)
         na = 0
         for j in range(p):
             if act[o + j] > 0.0:
                 live[na] = j
                 na += 1
-        for a in range(m):
-            for c in range(n):
-                acc = 0.0
-                for t in range(na):
-                    j = live[t]
-                    acc += Ublk[o + a, o + j] * (act[o + j] * sig[o + j]) * V[c, o + j]
-                S[a, c] = acc
-        for a in range(m):
-            for c in range(n):
-                acc = 0.0
-                for k in range(c + 1):  # (S Lᵀ)[a, c] = Σ_k S[a, k] L[c, k], L[c, k] = 0 for k > c
-                    acc += S[a, k] * L[c, k]
-                Jbar[o + a, c] = acc
         for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
             for k in range(n):
                 acc = 0.0
@@ -398,6 +519,28 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jbar, Jsh, Ublk, sig, act,
                 vk = aj * V[k, o + j]
                 for c in range(n):
                     P[k, c] -= vk * V[c, o + j]
+
+
+@_jit
+def forward_dynamics(L, C, g, dq, tau, out):
+    r"""q̈ = M⁻¹(τ − C q̇ − g) with M = L Lᵀ already factored (two triangular solves)."""
+    n = L.shape[0]
+    b = np.empty(n)
+    for i in range(n):
+        acc = tau[i] - g[i]
+        for k in range(n):
+            acc -= C[i, k] * dq[k]
+        b[i] = acc
+    for i in range(n):  # L y = b
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * b[k]
+        b[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+        acc = b[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * out[k]
+        out[i] = acc / L[i, i]
 
 
 @_jit
@@ -519,7 +662,7 @@ def apply_B(J, Jsh, off, y, z):
 
 
 @_jit
-def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, xerr, xd_des, xdd_des,
+def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, xerr, xd_des, xdd_des,
                 Kbar, Dbar, ff_on, dyn_on, fext, tau_ext, nsc, tau, F, xdt):
     r"""Joint torques of the control law (21) with the task-level laws (23a)–(23e), (24) and (30).
 
@@ -655,8 +798,23 @@ def control_law(M, C, g, J, Jdot, off, Jbar, Jsh, Jsh_dot, Ublk, sig, act, dq, x
                 s += Jsh[k, o + a] * tau_ext[k]
             F[o + a] = tm[o + a] + tm2[o + a] + mu_v[o + a] - kx[o + a] - dx[o + a] + lam_arg[o + a] - s
 
+    # τ = g + Σᵢ J̄ᵢᵀ Fᵢ = g + L Σᵢ Vᵢ AΣ Uᵢᵀ Fᵢ
+    wv = np.zeros(n)
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        for j in range(m):
+            c = act[o + j] * sig[o + j]
+            if c == 0.0:
+                continue
+            s = 0.0
+            for a in range(m):
+                s += Ublk[o + a, o + j] * F[o + a]
+            s *= c
+            for k in range(n):
+                wv[k] += V[k, o + j] * s
     for k in range(n):
         s = g[k]
-        for a in range(msum):
-            s += Jbar[a, k] * F[a]
+        for c in range(k + 1):
+            s += L[k, c] * wv[c]
         tau[k] = s

@@ -27,6 +27,7 @@ from typing import ClassVar
 import numpy as np
 import pinocchio as pin
 
+from srwbc_viz.control import kernel
 from srwbc_viz.errors import InvalidTask
 
 __all__ = [
@@ -67,6 +68,8 @@ class Task:
     """
 
     kind: ClassVar[str] = ""
+    #: Code of the kernel's fused error computation (KIND_OTHER: the controller calls ``error``).
+    kernel_kind: ClassVar[int] = kernel.KIND_OTHER
 
     def __init__(self, name: str, dim: int, stiffness, damping, max_reflected_inertia: float,
                  activation_width_ratio: float = 0.4, impedance_only: bool = False, enabled: bool = True):
@@ -165,6 +168,7 @@ class TranslationTask(FrameTask):
     """Translational impedance of a frame origin; x = p [m]."""
 
     kind = "translation"
+    kernel_kind = kernel.KIND_TRANSLATION
     rows = (0, 1, 2)
 
     def current(self, dyn, q):
@@ -181,6 +185,7 @@ class RotationTask(FrameTask):
     """
 
     kind = "rotation"
+    kernel_kind = kernel.KIND_ROTATION
     rows = (3, 4, 5)
 
     def _position(self, position) -> np.ndarray:
@@ -196,13 +201,14 @@ class RotationTask(FrameTask):
         return dyn.R[self.slot].copy()
 
     def error(self, dyn, q, out):
-        out[:] = pin.log3(dyn.R[self.slot] @ self.reference.position.T)
+        kernel.log3(dyn.R[self.slot] @ self.reference.position.T, out)
 
 
 class PlatformPoseTask(FrameTask):
     """Planar pose of a frame: x = (x, y, yaw) [m, m, rad]."""
 
     kind = "platform_pose"
+    kernel_kind = kernel.KIND_PLATFORM
     rows = (0, 1, 5)
 
     def current(self, dyn, q):
@@ -214,13 +220,14 @@ class PlatformPoseTask(FrameTask):
         ref = self.reference.position
         out[0] = p[0] - ref[0]
         out[1] = p[1] - ref[1]
-        out[2] = math.remainder(math.atan2(R[1, 0], R[0, 0]) - ref[2], 2.0 * math.pi)
+        out[2] = kernel.wrap_angle(math.atan2(R[1, 0], R[0, 0]) - ref[2])
 
 
 class PostureTask(Task):
     """Joint impedance over a set of joints (all by default); x = q_j [rad or m]."""
 
     kind = "posture"
+    kernel_kind = kernel.KIND_POSTURE
 
     def __init__(self, name: str, stiffness, damping, max_reflected_inertia: float,
                  joints: Sequence[str] | None = None, *, n_joints: int | None = None, **kw):

@@ -1,0 +1,1 @@
+"""The simulation engine between the controller library and the GUI / headless runs (MuJoCo)."""

@@ -1,0 +1,365 @@
+r"""One simulation: MuJoCo world + controller + platform admittance + wrenches + scenario.
+
+Each :meth:`Engine.step` is one 1 ms control period:
+
+1. scenario events due now are applied (as commands);
+2. references: q_ref(t) of the scenario and its forward kinematics (task targets set by commands
+   override the trajectory for their task);
+3. sensing (Assumption 3): the active wrenches give τ^ext = Σ Jᵀ wrench (applied exactly to
+   MuJoCo) and the forces collocated to each task (a wrench on a task frame's body: the force for a
+   translation task, the torque about the frame origin for a rotation task, (Fx, Fy, Tz) for a
+   platform task). With ``sensing="observer"`` the controller gets τ^ext from a momentum observer
+   instead (the collocated forces stand for wrist/platform force–torque sensors);
+4. ``Controller.step`` gives τ;
+5. admittance interface of the platform: the platform rows of the whole-body forward dynamics
+   q̈ = M⁻¹(τ + τ^ext − C q̇ − g) driven by the controller's virtual forces are integrated to a
+   desired platform velocity, which MuJoCo's velocity servos track;
+6. ``mj_step``; divergence (NaN/inf, torque or velocity beyond the robot's limits) is recorded
+   in :attr:`Engine.diverged` and the engine refuses to step until :meth:`reset`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from srwbc_viz.control import Controller, StepDiagnostics
+from srwbc_viz.control.tasks import FrameTask
+from srwbc_viz.errors import SrwbcError
+from srwbc_viz.model import RobotModel
+from srwbc_viz.sim import commands as C
+from srwbc_viz.sim.scenario import Scenario
+from srwbc_viz.sim.world import World, Wrench
+
+__all__ = ["SENSING_MODES", "Engine", "MomentumObserver", "StepRecord"]
+
+SENSING_MODES = ("ideal", "observer")
+
+
+class MomentumObserver:
+    r"""Momentum-based estimate of τ^ext (generalized momentum observer, [34] of the paper).
+
+    r(t) = K_O (p(t) − p(0) − ∫₀ᵗ (τ + Cᵀq̇ − g + r) ds), p = M q̇, so that ṙ = K_O (τ^ext − r):
+    r converges to τ^ext with time constant 1/K_O.
+
+    Args:
+        model: Pinocchio model of the robot.
+        gain: K_O [1/s].
+        dt: Integration step [s].
+    """
+
+    def __init__(self, model: pin.Model, gain: float = 100.0, dt: float = 1e-3):
+        self.model, self.data = model, model.createData()
+        self.gain, self.dt = gain, dt
+        self.r = np.zeros(model.nv)
+        self._p0 = np.zeros(model.nv)
+        self._integral = np.zeros(model.nv)
+        self._rate = np.zeros(model.nv)
+
+    def _terms(self, q, dq):
+        M = pin.crba(self.model, self.data, q)
+        Cm = pin.computeCoriolisMatrix(self.model, self.data, q, dq)
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        return M, Cm, g
+
+    def reset(self, q, dq) -> None:
+        M, Cm, g = self._terms(q, dq)
+        self._p0 = M @ dq
+        self._integral[:] = 0.0
+        self.r[:] = 0.0
+        self._rate = Cm.T @ dq - g
+
+    def update(self, q, dq, tau_applied) -> np.ndarray:
+        """Advance by one step: ``tau_applied`` acted during the step that led to (q, q̇)."""
+        self._integral += (tau_applied + self._rate + self.r) * self.dt
+        M, Cm, g = self._terms(q, dq)
+        self.r = self.gain * (M @ dq - self._p0 - self._integral)
+        self._rate = Cm.T @ dq - g
+        return self.r
+
+
+@dataclass
+class _Spring:
+    link: str
+    point: np.ndarray
+    target: np.ndarray
+    stiffness: float
+    damping: float
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What one step produced (arrays in Pinocchio order, stacked over levels)."""
+
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    diagnostics: StepDiagnostics
+    f_ext: np.ndarray
+    tau_ext: np.ndarray
+    wrenches: tuple[tuple[str, np.ndarray, np.ndarray, np.ndarray], ...]  # (id, world point, force, torque)
+    controller_us: float
+
+
+class Engine:
+    """The simulation of one scenario.
+
+    Args:
+        scenario: The validated scenario.
+        sensing: "ideal" (τ^ext from the applied wrenches) or "observer" (momentum observer).
+    """
+
+    def __init__(self, scenario: Scenario, sensing: str = "ideal"):
+        if sensing not in SENSING_MODES:
+            raise SrwbcError(f"sensing must be one of {', '.join(SENSING_MODES)}, got {sensing!r}")
+        self.scenario = scenario
+        self.sensing = sensing
+        self.robot = RobotModel(scenario.robot)
+        self.world = World(self.robot)
+        self.dt = self.world.model.opt.timestep
+        self.n = self.robot.n
+        self.trajectory = scenario.trajectory(self.robot.joint_names, self.robot.q_home)
+        self.observer = MomentumObserver(self.robot.pin_model, dt=self.dt)
+        self.platform_idx = self.world.platform_idx
+        self.upper_idx = self.world.torque_idx
+        self._servo_kv = np.asarray(scenario.robot.servo_velocity_gain, dtype=float)
+        self._servo_kp = scenario.robot.servo_position_gain
+        self._no_platform = np.zeros(0)
+        self.diverged: str | None = None
+        self.reset()
+
+    # ------------------------------------------------------------------------------- lifecycle
+    def reset(self) -> None:
+        """The scenario's initial state; controller, wrenches, targets and events as at the start."""
+        sc = self.scenario
+        self.controller = Controller.from_config(self.robot.pin_model, sc.controller)
+        ctrl = self.controller
+        self._frame_tasks = [(i, t) for i, t in enumerate(ctrl.tasks) if isinstance(t, FrameTask)]
+        model = self.robot.pin_model
+        self._frame_joint = {t.name: model.frames[model.getFrameId(t.frame)].parentJoint for _, t in self._frame_tasks}
+        q_ref, dq_ref, _ = self.trajectory(0.0)
+        q0 = q_ref + sc.initial_offset(self.robot.joint_names)
+        self.world.set_state(q0, dq_ref, 0.0)
+        self.t = 0.0
+        self._events = list(sc.events)
+        self.wrenches: dict[str, Wrench] = {}
+        self.springs: dict[str, _Spring] = {}
+        self.targets: dict[str, np.ndarray] = {}
+        self._ref_cache: np.ndarray | None = None
+        self.q_adm = q0[self.platform_idx].copy()
+        self.v_adm = dq_ref[self.platform_idx].copy()
+        self._tau_applied = np.zeros(self.n)
+        self.observer.reset(q0, dq_ref)
+        self.diverged = None
+        self.last: StepRecord | None = None
+        self.tau_prev: np.ndarray | None = None
+        self.tau_rate = 0.0
+        self._had_wrenches = True
+        self._zeros_n = np.zeros(self.n)
+        self._zeros_m = np.zeros(self.controller.msum)
+
+    # -------------------------------------------------------------------------------- commands
+    def apply(self, cmd: C.Command) -> None:
+        """Validate and apply a command; raises CommandError (and changes nothing) when invalid."""
+        ctrl = self.controller
+        if isinstance(cmd, C.Reset):
+            self.reset()
+            return
+        if isinstance(cmd, C.SetTransition):
+            if cmd.mode not in ("smooth", "hard", "dls"):
+                raise C.CommandError(f"transition must be smooth, hard or dls, got {cmd.mode!r}")
+            ctrl.set_transition(cmd.mode)
+            return
+        if isinstance(cmd, C.SetNullSpaceCompliance):
+            try:
+                ctrl.set_null_space_compliance(bool(cmd.on))
+            except SrwbcError as exc:
+                raise C.CommandError(str(exc)) from None
+            return
+        if isinstance(cmd, C.ApplyWrench | C.SpringWrench):
+            self._wrench_command(cmd)
+            return
+        if isinstance(cmd, C.ClearWrench):
+            if cmd.id is None:
+                self.wrenches.clear()
+                self.springs.clear()
+            elif cmd.id in self.wrenches or cmd.id in self.springs:
+                self.wrenches.pop(cmd.id, None)
+                self.springs.pop(cmd.id, None)
+            else:
+                raise C.CommandError(f"no wrench {cmd.id!r}; active: {', '.join(self.wrench_ids()) or 'none'}")
+            return
+        task_cmds = (C.SetEnabled, C.SetThreshold, C.SetActivationWidth, C.SetGains, C.SetTarget, C.ClearTarget)
+        if not isinstance(cmd, task_cmds):
+            raise C.CommandError(f"{type(cmd).__name__} is not an engine command")
+        if cmd.task not in ctrl.task_names:
+            raise C.CommandError(f"unknown task {cmd.task!r}; tasks: {', '.join(ctrl.task_names)}")
+        task = ctrl.task(cmd.task)
+        try:
+            if isinstance(cmd, C.SetEnabled):
+                ctrl.set_enabled(cmd.task, bool(cmd.enabled))
+            elif isinstance(cmd, C.SetThreshold):
+                value = float(cmd.max_reflected_inertia)
+                if not (value > 0 and math.isfinite(value)):
+                    raise C.CommandError(f"max_reflected_inertia must be > 0 [kg or kg m²], got {cmd.max_reflected_inertia!r}")
+                ctrl.set_max_reflected_inertia(cmd.task, value)
+            elif isinstance(cmd, C.SetActivationWidth):
+                ratio = float(cmd.ratio)
+                if not 0 < ratio < 1:
+                    raise C.CommandError(f"activation width ratio must be in (0, 1), got {cmd.ratio!r}")
+                ctrl.set_activation_width_ratio(cmd.task, ratio)
+            elif isinstance(cmd, C.SetGains):
+                k = None if cmd.stiffness is None else C.check_vector(cmd.stiffness, task.dim, "stiffness")
+                d = None if cmd.damping is None else C.check_vector(cmd.damping, task.dim, "damping")
+                if any(v < 0 for v in (k or ()) + (d or ())):
+                    raise C.CommandError("gains must be ≥ 0")
+                ctrl.set_gains(cmd.task, k, d)
+            elif isinstance(cmd, C.SetTarget):
+                ref = task.make_reference(np.asarray(cmd.position, dtype=float))
+                self.targets[cmd.task] = ref.position
+            elif isinstance(cmd, C.ClearTarget):
+                self.targets.pop(cmd.task, None)
+                self._ref_cache = None
+        except C.CommandError:
+            raise
+        except (SrwbcError, TypeError, ValueError) as exc:
+            raise C.CommandError(str(exc)) from None
+
+    def _wrench_command(self, cmd) -> None:
+        if not isinstance(cmd.id, str) or not cmd.id:
+            raise C.CommandError("a wrench needs a non-empty id")
+        if cmd.link not in self.world.sites:
+            raise C.CommandError(f"unknown link {cmd.link!r}; links: {', '.join(self.world.sites)}")
+        point = np.array(C.check_vector(cmd.point, 3, "point", bound=5.0))
+        if isinstance(cmd, C.ApplyWrench):
+            force = C.check_vector(cmd.force, 3, "force", bound=C.MAX_FORCE)
+            torque = C.check_vector(cmd.torque, 3, "torque", bound=C.MAX_FORCE)
+            self.springs.pop(cmd.id, None)
+            self.wrenches[cmd.id] = Wrench(cmd.link, tuple(point), force, torque)
+        else:
+            target = np.array(C.check_vector(cmd.target, 3, "target", bound=100.0))
+            if not (0 <= cmd.stiffness <= 1e5 and 0 <= cmd.damping <= 1e4):
+                raise C.CommandError("spring stiffness must be in [0, 1e5] N/m and damping in [0, 1e4] N s/m")
+            self.wrenches.pop(cmd.id, None)
+            self.springs[cmd.id] = _Spring(cmd.link, point, target, float(cmd.stiffness), float(cmd.damping))
+
+    def wrench_ids(self) -> list[str]:
+        return list(self.wrenches) + list(self.springs)
+
+    # ------------------------------------------------------------------------------------ step
+    def _references(self, t: float) -> None:
+        """Task references: forward kinematics of q_ref(t), then the commanded targets."""
+        q_ref, dq_ref, ddq_ref = self.trajectory(t)
+        ctrl = self.controller
+        if not (self._ref_cache is not None and self.trajectory.static(t) and np.array_equal(q_ref, self._ref_cache)):
+            ctrl.set_references_from_configuration(q_ref, dq_ref, ddq_ref)
+            self._ref_cache = q_ref if self.trajectory.static(t) else None
+        for name, position in self.targets.items():
+            ctrl.set_reference(ctrl.index(name), position, validate=False)
+
+    def _active_wrenches(self, dq: np.ndarray) -> list[tuple[str, Wrench]]:
+        out = list(self.wrenches.items())
+        for wid, s in self.springs.items():
+            p = self.world.point_world(s.link, s.point)
+            J = self.world.site_jacobian(s.link)
+            _o, R = self.world.link_pose(s.link)
+            v = J[:3] @ dq + np.cross(J[3:] @ dq, R @ s.point)
+            f = s.stiffness * (s.target - p) - s.damping * v
+            norm = float(np.linalg.norm(f))
+            if norm > C.MAX_FORCE:
+                f *= C.MAX_FORCE / norm
+            out.append((wid, Wrench(s.link, tuple(s.point), tuple(f), (0.0, 0.0, 0.0))))
+        return out
+
+    def _collocate(self, wrenches: list[tuple[str, Wrench]]) -> np.ndarray:
+        """F^ext of each frame task from the wrenches acting on its frame's body (world axes)."""
+        ctrl = self.controller
+        f_ext = np.zeros(ctrl.msum)
+        if not wrenches:
+            return f_ext
+        model = self.robot.pin_model
+        for i, task in self._frame_tasks:
+            o = ctrl.offsets[i]
+            x_frame, _R = self.world.link_pose(task.frame)
+            for _wid, w in wrenches:
+                if model.frames[model.getFrameId(w.link)].parentJoint != self._frame_joint[task.name]:
+                    continue
+                p = self.world.point_world(w.link, w.point)
+                f = np.asarray(w.force)
+                moment = np.asarray(w.torque) + np.cross(p - x_frame, f)
+                if task.kind == "translation":
+                    f_ext[o:o + 3] += f
+                elif task.kind == "rotation":
+                    f_ext[o:o + 3] += moment
+                elif task.kind == "platform_pose":
+                    f_ext[o:o + 3] += (f[0], f[1], moment[2])
+        return f_ext
+
+    def step(self) -> StepRecord:
+        """Advance the simulation by one control period."""
+        if self.diverged:
+            raise SrwbcError(f"simulation diverged ({self.diverged}); reset it first")
+        t = self.t
+        while self._events and self._events[0].t <= t + 1e-9:
+            self.apply(self._events.pop(0).command)
+        q, dq = self.world.state()
+        if self.sensing == "observer":
+            self.observer.update(q, dq, self._tau_applied)
+        self._references(t)
+        wrenches = self._active_wrenches(dq) if (self.wrenches or self.springs) else []
+        if wrenches or self._had_wrenches:
+            tau_ext = self.world.apply_wrenches([w for _, w in wrenches])
+            f_ext = self._collocate(wrenches)
+            self._had_wrenches = bool(wrenches)
+        else:
+            tau_ext, f_ext = self._zeros_n, self._zeros_m
+        tau_ext_sensed = tau_ext if self.sensing == "ideal" else self.observer.r.copy()
+        t0 = time.perf_counter()
+        tau, diag = self.controller.step(q, dq, t, f_ext, tau_ext_sensed)
+        controller_us = (time.perf_counter() - t0) * 1e6
+        # admittance interface: the model's platform acceleration under the virtual forces
+        pidx = self.platform_idx
+        v_cmd = self._no_platform
+        if len(pidx):
+            ddq = self.controller.forward_dynamics(tau, tau_ext_sensed)
+            self.v_adm += ddq[pidx] * self.dt
+            self.q_adm += self.v_adm * self.dt
+            v_cmd = self.v_adm + self._servo_kp * (self.q_adm - q[pidx])
+        self.world.step(tau, v_cmd)
+        self.t = self.world.time
+        if self.sensing == "observer":  # actuation that acted during the step (implicit servo: kv (v_cmd − v_new))
+            self._tau_applied = np.zeros(self.n)
+            self._tau_applied[self.upper_idx] = tau[self.upper_idx]
+            if len(pidx):
+                self._tau_applied[pidx] = self._servo_kv * (v_cmd - self.world.data.qvel[self.world.v_mj[pidx]])
+        upper = tau[self.upper_idx]
+        if self.tau_prev is not None:
+            self.tau_rate = float(np.linalg.norm(upper - self.tau_prev)) / self.dt
+        self.tau_prev = upper
+        points = tuple((wid, self.world.point_world(w.link, w.point), np.asarray(w.force), np.asarray(w.torque))
+                       for wid, w in wrenches) if wrenches else ()
+        self.last = StepRecord(t, q, dq, tau, diag, f_ext, tau_ext, points, controller_us)
+        self._check(tau)
+        return self.last
+
+    def _check(self, tau: np.ndarray) -> None:
+        cfg = self.robot.config
+        dq = self.world.data.qvel
+        tau_max = float(np.abs(tau).max())
+        dq_max = float(np.abs(dq).max())
+        if not (math.isfinite(tau_max) and math.isfinite(dq_max) and np.isfinite(self.world.data.qpos).all()):
+            self.diverged = f"non-finite state or torque at t = {self.t:.3f} s"
+        elif tau_max > cfg.max_torque:
+            k = int(np.argmax(np.abs(tau)))
+            self.diverged = (f"torque of {self.robot.joint_names[k]} is {tau[k]:.4g}, beyond the limit "
+                             f"±{cfg.max_torque:g} at t = {self.t:.3f} s")
+        elif dq_max > cfg.max_velocity:
+            q, dqp = self.world.state()
+            k = int(np.argmax(np.abs(dqp)))
+            self.diverged = (f"velocity of {self.robot.joint_names[k]} is {dqp[k]:.4g}, beyond the limit "
+                             f"±{cfg.max_velocity:g} at t = {self.t:.3f} s")

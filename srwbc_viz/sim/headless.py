@@ -1,0 +1,136 @@
+"""Headless runs: a scenario as fast as the machine goes, with a log and metrics.
+
+``log.npz`` keys (see README): ``t`` (T), ``q`` (T×n), ``dq``, ``tau`` (T×n), ``task_names`` (r),
+``joint_names`` (n), ``tau_rate`` (T, ‖dτ/dt‖ of the upper body), ``tau_ext`` (T×n), and per level
+i = 1..r: ``err_i`` (T×mᵢ task error x̃ᵢ), ``act_i`` (activations, descending σ, 0 beyond the rank),
+``sigma_i``, ``fext_i`` (external force collocated to task i), ``delta_i`` (T, effective threshold δᵢ),
+``enabled_i`` (T).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from srwbc_viz.sim.engine import Engine
+from srwbc_viz.sim.scenario import Scenario
+
+__all__ = ["Recorder", "run_scenario"]
+
+
+class Recorder:
+    """Collects what the log keeps, one row per control step (preallocated)."""
+
+    def __init__(self, engine: Engine, steps: int):
+        ctrl = engine.controller
+        n, msum, r = engine.n, ctrl.msum, len(ctrl.tasks)
+        self.engine = engine
+        self.k = 0
+        self.t = np.zeros(steps)
+        self.q = np.zeros((steps, n))
+        self.dq = np.zeros((steps, n))
+        self.tau = np.zeros((steps, n))
+        self.tau_ext = np.zeros((steps, n))
+        self.tau_rate = np.zeros(steps)
+        self.err = np.zeros((steps, msum))
+        self.act = np.zeros((steps, msum))
+        self.sigma = np.zeros((steps, msum))
+        self.fext = np.zeros((steps, msum))
+        self.delta = np.zeros((steps, r))
+        self.enabled = np.zeros((steps, r), dtype=bool)
+
+    def add(self) -> None:
+        rec = self.engine.last
+        k = self.k
+        d = rec.diagnostics
+        self.t[k] = rec.t
+        self.q[k] = rec.q
+        self.dq[k] = rec.dq
+        self.tau[k] = rec.tau
+        self.tau_ext[k] = rec.tau_ext
+        self.tau_rate[k] = self.engine.tau_rate if k > 0 else 0.0
+        self.err[k] = d.error
+        self.act[k] = d.activation
+        self.sigma[k] = d.sigma
+        self.fext[k] = rec.f_ext
+        self.delta[k] = d.threshold
+        self.enabled[k] = d.enabled
+        self.k += 1
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        ctrl = self.engine.controller
+        k = self.k
+        out = {"t": self.t[:k], "q": self.q[:k], "dq": self.dq[:k], "tau": self.tau[:k], "tau_ext": self.tau_ext[:k],
+               "tau_rate": self.tau_rate[:k], "task_names": np.array(ctrl.task_names),
+               "joint_names": np.array(self.engine.robot.joint_names)}
+        for i in range(len(ctrl.tasks)):
+            s = slice(ctrl.offsets[i], ctrl.offsets[i + 1])
+            out[f"err_{i + 1}"] = self.err[:k, s]
+            out[f"act_{i + 1}"] = self.act[:k, s]
+            out[f"sigma_{i + 1}"] = self.sigma[:k, s]
+            out[f"fext_{i + 1}"] = self.fext[:k, s]
+            out[f"delta_{i + 1}"] = self.delta[:k, i]
+            out[f"enabled_{i + 1}"] = self.enabled[:k, i]
+        return out
+
+
+def _progress(fraction: float, wall: float, stream) -> None:
+    width = 40
+    filled = int(round(width * fraction))
+    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%  {wall:6.1f} s")
+    stream.flush()
+
+
+def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration: float | None = None,
+                 sensing: str = "ideal", progress: bool = True, stream=None) -> tuple[dict, dict]:
+    """Run a scenario headless; write ``log.npz`` and ``metrics.json`` to ``out_dir`` (if given).
+
+    Returns (log arrays, metrics). Stops early, with ``diverged`` set in the metrics, if the
+    simulation diverges.
+    """
+    stream = stream or sys.stderr
+    engine = Engine(scenario, sensing=sensing)
+    duration = scenario.duration if duration is None else duration
+    steps = int(round(duration / engine.dt))
+    recorder = Recorder(engine, steps)
+    ctrl_us = np.zeros(steps)
+    wall0 = time.perf_counter()
+    last_report = 0.0
+    for k in range(steps):
+        engine.step()
+        recorder.add()
+        ctrl_us[k] = engine.last.controller_us
+        if engine.diverged:
+            break
+        if progress and (k % 200 == 0 or k == steps - 1):
+            now = time.perf_counter() - wall0
+            if now - last_report > 0.2 or k == steps - 1:
+                _progress((k + 1) / steps, now, stream)
+                last_report = now
+    wall = time.perf_counter() - wall0
+    if progress:
+        stream.write("\n")
+    log = recorder.arrays()
+    done = recorder.k
+    metrics = {
+        "scenario": scenario.name,
+        "transition": engine.controller.params.transition,
+        "sensing": sensing,
+        "sim_time_s": round(float(done * engine.dt), 6),
+        "wall_time_s": round(wall, 3),
+        "speedup": round(done * engine.dt / wall, 3) if wall > 0 else None,
+        "diverged": engine.diverged is not None,
+        "divergence": engine.diverged,
+        "controller_step_us_median": round(float(np.median(ctrl_us[:done])), 1) if done else None,
+        "max_tau_rate_upper_body": round(float(log["tau_rate"][1:].max()), 3) if done > 1 else 0.0,
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out / "log.npz", **log)
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return log, metrics

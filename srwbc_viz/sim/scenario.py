@@ -1,0 +1,393 @@
+r"""Scenarios: a TOML file with robot, controller (and overrides), initial state, references, events.
+
+References follow the paper (Section V): a joint-space trajectory q_ref(t) — key postures joined by a
+C² cubic spline, plus an optional circle of the platform — is the posture task's reference, and the
+frame tasks' references are its forward kinematics: x_des = f(q_ref), ẋ_des = J q̇_ref,
+ẍ_des = J q̈_ref + J̇ q̇_ref. All task references are therefore compatible.
+
+Format (see ``static_config/scenarios/*.toml``)::
+
+    [scenario]      name, description, duration [s], robot, controller (paths relative to the file)
+    [controller]    overrides of the controller file's [controller] keys
+    [task.<name>]   overrides of one [[task]] of the controller file
+    [initial]       offset = {joint = value}: q(0) = q_ref(0) + offset (initial joint errors)
+    [reference]     start = "home" (or a table of joint values)
+    [[reference.keyframe]]  t = ..., joints = {joint = value}  (absolute; unlisted joints keep
+                            their previous key value)
+    [reference.platform_circle]  radius, period, start, ramp, end
+    [[event]]       t = ..., and one of: disable / enable = "task", wrench = {id, link, force,
+                    torque, point} (with optional until = t_end), clear_wrench = "id",
+                    threshold = {task, max_reflected_inertia}, transition = "hard"
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from srwbc_viz.config import (
+    STATIC_CONFIG,
+    TRANSITIONS,
+    ControllerConfig,
+    RobotConfig,
+    Table,
+    load_controller,
+    load_robot,
+    non_negative,
+    positive,
+    read_toml,
+)
+from srwbc_viz.errors import ConfigError
+from srwbc_viz.sim.commands import ApplyWrench, ClearWrench, Command, SetEnabled, SetThreshold, SetTransition
+
+__all__ = ["SCENARIOS", "JointTrajectory", "PlatformCircle", "Scenario", "TimedCommand", "list_scenarios",
+           "load_scenario"]
+
+SCENARIOS = STATIC_CONFIG / "scenarios"
+
+
+@dataclass(frozen=True)
+class PlatformCircle:
+    """Circle of the platform's (x, y), yaw fixed; angular rate ramped smoothly in and out.
+
+    Attributes:
+        radius: [m]; the circle starts at the platform's initial position heading +x.
+        period: Time per revolution at full speed [s].
+        start, end: When the motion starts and stops [s] (end = inf: never stops).
+        ramp: Duration of the speed ramps [s].
+    """
+
+    radius: float
+    period: float
+    start: float = 0.0
+    ramp: float = 1.0
+    end: float = math.inf
+
+    def phase(self, t: float) -> tuple[float, float, float]:
+        """φ, φ̇, φ̈ of the circle at time t."""
+        w = 2 * math.pi / self.period
+        T = self.ramp
+
+        def ramp_integral(u):  # ∫₀ᵘ smoothstep, smoothstep = 10u³ − 15u⁴ + 6u⁵
+            return u**4 * (2.5 + u * (-3.0 + u))
+
+        def smooth(u):
+            return u**3 * (10 + u * (-15 + 6 * u))
+
+        def dsmooth(u):
+            return 30 * u * u * (1 - u) ** 2
+
+        if t <= self.start:
+            return 0.0, 0.0, 0.0
+        end = max(self.end, self.start + 2 * T)
+        phi_full_start = w * T * 0.5
+        if t < self.start + T:
+            u = (t - self.start) / T
+            return w * T * ramp_integral(u), w * smooth(u), w * dsmooth(u) / T
+        if t <= end - T:
+            return phi_full_start + w * (t - self.start - T), w, 0.0
+        phi_end_start = phi_full_start + w * (end - T - self.start - T)
+        if t < end:
+            u = (end - t) / T
+            return phi_end_start + w * T * (0.5 - ramp_integral(u)), w * smooth(u), -w * dsmooth(u) / T
+        return phi_end_start + w * T * 0.5, 0.0, 0.0
+
+    def offset(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Δx, Δy) position, velocity and acceleration relative to the start point."""
+        phi, dphi, ddphi = self.phase(t)
+        R = self.radius
+        s, c = math.sin(phi), math.cos(phi)
+        pos = np.array([R * s, R * (1 - c)])
+        vel = np.array([R * c * dphi, R * s * dphi])
+        acc = np.array([R * (c * ddphi - s * dphi * dphi), R * (s * ddphi + c * dphi * dphi)])
+        return pos, vel, acc
+
+
+class JointTrajectory:
+    r"""q_ref(t): C² cubic spline through key postures (zero velocity at first and last key), held
+    before the first and after the last key, plus the platform circle on (x, y).
+
+    Args:
+        times: Key times (K,), strictly increasing.
+        postures: Key postures (K, n).
+        circle: Optional platform circle; ``platform_xy`` the indices of platform x and y in q.
+    """
+
+    def __init__(self, times, postures, circle: PlatformCircle | None = None,
+                 platform_xy: tuple[int, int] | None = None):
+        self.times = np.asarray(times, dtype=float)
+        self.postures = np.atleast_2d(np.asarray(postures, dtype=float))
+        self.circle = circle
+        self.platform_xy = platform_xy
+        K = len(self.times)
+        if K >= 2:
+            h = np.diff(self.times)
+            # clamped cubic spline: second derivatives c solve a tridiagonal system (per joint, vectorized)
+            A = np.zeros((K, K))
+            rhs = np.zeros_like(self.postures)
+            dy = np.diff(self.postures, axis=0) / h[:, None]
+            A[0, 0], A[0, 1] = 2 * h[0], h[0]
+            rhs[0] = 6 * dy[0]
+            A[-1, -1], A[-1, -2] = 2 * h[-1], h[-1]
+            rhs[-1] = -6 * dy[-1]
+            for k in range(1, K - 1):
+                A[k, k - 1], A[k, k], A[k, k + 1] = h[k - 1], 2 * (h[k - 1] + h[k]), h[k]
+                rhs[k] = 6 * (dy[k] - dy[k - 1])
+            self._c = np.linalg.solve(A, rhs)
+            self._h = h
+
+    def static(self, t: float) -> bool:
+        """Whether q_ref is constant from t on (after the last key and the end of the circle)."""
+        if len(self.times) >= 2 and t < self.times[-1]:
+            return False
+        return self.circle is None or t >= max(self.circle.end, self.circle.start + 2 * self.circle.ramp)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref, q̇_ref, q̈_ref) at t."""
+        n = self.postures.shape[1]
+        if len(self.times) < 2 or t <= self.times[0]:
+            q, dq, ddq = self.postures[0].copy(), np.zeros(n), np.zeros(n)
+        elif t >= self.times[-1]:
+            q, dq, ddq = self.postures[-1].copy(), np.zeros(n), np.zeros(n)
+        else:
+            k = int(np.searchsorted(self.times, t, side="right") - 1)
+            h = self._h[k]
+            a, b = self.times[k + 1] - t, t - self.times[k]
+            c0, c1 = self._c[k], self._c[k + 1]
+            y0, y1 = self.postures[k], self.postures[k + 1]
+            q = (c0 * a**3 + c1 * b**3) / (6 * h) + (y0 / h - c0 * h / 6) * a + (y1 / h - c1 * h / 6) * b
+            dq = (-c0 * a**2 + c1 * b**2) / (2 * h) - (y0 / h - c0 * h / 6) + (y1 / h - c1 * h / 6)
+            ddq = (c0 * a + c1 * b) / h
+        if self.circle is not None and self.platform_xy is not None:
+            pos, vel, acc = self.circle.offset(t)
+            ix = list(self.platform_xy)
+            q[ix] += pos
+            dq[ix] += vel
+            ddq[ix] += acc
+        return q, dq, ddq
+
+
+@dataclass(frozen=True)
+class TimedCommand:
+    """A scenario event: ``command`` is applied at the first control step with time ≥ t."""
+
+    t: float
+    command: Command
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    Attributes:
+        source: The TOML file.
+        name, description: For people.
+        duration: Default headless run length [s].
+        robot, controller: The configurations (controller with the scenario's overrides applied).
+        start: Joint values of the reference at t = 0 (unlisted: home).
+        keyframes: (t, joint values) key postures after the start.
+        circle: Optional platform circle.
+        offset: Initial joint errors: q(0) = q_ref(0) + offset.
+        events: Timed commands, sorted by time.
+    """
+
+    source: Path
+    name: str
+    description: str
+    duration: float
+    robot: RobotConfig
+    controller: ControllerConfig
+    start: Mapping[str, float]
+    keyframes: tuple[tuple[float, Mapping[str, float]], ...]
+    circle: PlatformCircle | None
+    offset: Mapping[str, float]
+    events: tuple[TimedCommand, ...]
+
+    def trajectory(self, joint_names: tuple[str, ...], q_home: np.ndarray) -> JointTrajectory:
+        """The joint-space reference (joints in the given order)."""
+        index = {j: k for k, j in enumerate(joint_names)}
+        q0 = q_home.copy()
+        for j, v in self.start.items():
+            q0[index[j]] = v
+        times, postures = [0.0], [q0]
+        for t, values in self.keyframes:
+            q = postures[-1].copy()
+            for j, v in values.items():
+                q[index[j]] = v
+            if t == times[-1]:
+                postures[-1] = q
+            else:
+                times.append(t)
+                postures.append(q)
+        xy = None
+        if self.circle is not None:
+            xy = (index[self.robot.platform_joints[0]], index[self.robot.platform_joints[1]])
+        return JointTrajectory(times, postures, self.circle, xy)
+
+    def initial_offset(self, joint_names: tuple[str, ...]) -> np.ndarray:
+        return np.array([self.offset.get(j, 0.0) for j in joint_names])
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped in static_config/scenarios."""
+    return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    candidate = SCENARIOS / f"{name_or_path}.toml"
+    if not candidate.exists():
+        raise ConfigError(candidate, "(file)", f"no scenario {str(name_or_path)!r}; scenarios: "
+                          f"{', '.join(list_scenarios())} (or give a path to a .toml file)")
+    return candidate
+
+
+def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Scenario:
+    """Load and validate a scenario (a name in static_config/scenarios or a path).
+
+    Args:
+        transition: Override of the controller's transition mode ("smooth", "hard", "dls").
+    """
+    path = resolve_scenario(name_or_path)
+    top = Table(read_toml(path), path, "")
+    s = top.table("scenario")
+    name = s.string("name", path.stem)
+    description = s.string("description", "")
+    duration = s.number("duration", 10.0, check=positive, allowed="> 0 [s]")
+    robot_path = (path.parent / s.string("robot", str(STATIC_CONFIG / "robot.toml"))).resolve()
+    controller_path = (path.parent / s.string("controller", str(STATIC_CONFIG / "controller.toml"))).resolve()
+    s.finish()
+    robot = load_robot(robot_path)
+    joints = robot.urdf_info.joints
+
+    overrides = {"controller": dict(top.raw("controller", {})), "task": dict(top.raw("task", {}))}
+    if transition is not None:
+        if transition not in TRANSITIONS:
+            raise ConfigError(path, "transition (command line)", f"{transition!r} is not one of {', '.join(TRANSITIONS)}")
+        overrides["controller"]["transition"] = transition
+    controller = load_controller(controller_path, robot, overrides, path)
+    task_names = [t.name for t in controller.tasks]
+
+    def joint_table(table: Table) -> dict[str, float]:
+        values = {}
+        for j in list(table.data):
+            if j not in joints:
+                raise table.error(j, f"not a movable joint of the robot; joints: {', '.join(joints)}")
+            values[j] = table.number(j, allowed="a joint value [rad or m]")
+        table.finish()
+        return values
+
+    initial = top.table("initial", {})
+    offset = joint_table(initial.table("offset", {}))
+    initial.finish()
+
+    ref = top.table("reference", {})
+    start_raw = ref.raw("start", "home")
+    if start_raw == "home":
+        start = dict(robot.home)
+    elif isinstance(start_raw, dict):
+        start = {**robot.home, **joint_table(Table(start_raw, path, ref.path("start")))}
+    else:
+        raise ref.error("start", 'expected "home" or a table of joint values')
+    keyframes = []
+    raw_keys = ref.raw("keyframe", [])
+    if not isinstance(raw_keys, list):
+        raise ref.error("keyframe", "expected an array of [[reference.keyframe]] tables")
+    last_t = 0.0
+    for k, raw in enumerate(raw_keys, 1):
+        kt = Table(raw, path, f"reference.keyframe[{k}]")
+        t = kt.number("t", check=non_negative, allowed="≥ 0 [s], increasing")
+        if t < last_t or (k > 1 and t == last_t):
+            raise kt.error("t", f"{t:g} must be later than the previous key ({last_t:g} s)")
+        last_t = t
+        keyframes.append((t, joint_table(kt.table("joints"))))
+        kt.finish()
+    circle = None
+    if ref.has("platform_circle"):
+        c = ref.table("platform_circle")
+        if len(robot.platform_joints) < 2:
+            raise c.error("radius", "the robot has no platform joints ([platform] joints in the robot file)")
+        circle = PlatformCircle(
+            radius=c.number("radius", check=non_negative, allowed="≥ 0 [m]"),
+            period=c.number("period", check=positive, allowed="> 0 [s]"),
+            start=c.number("start", 0.0, check=non_negative, allowed="≥ 0 [s]"),
+            ramp=c.number("ramp", 1.0, check=positive, allowed="> 0 [s]"),
+            end=c.number("end", math.inf, check=positive, allowed="> 0 [s]"))
+        c.finish()
+    ref.finish()
+
+    events: list[TimedCommand] = []
+    raw_events = top.raw("event", [])
+    if not isinstance(raw_events, list):
+        raise ConfigError(path, "event", "expected an array of [[event]] tables")
+    for k, raw in enumerate(raw_events, 1):
+        events += _event(Table(raw, path, f"event[{k}]"), task_names, robot)
+    top.finish()
+    events.sort(key=lambda e: e.t)
+    return Scenario(path, name, description, duration, robot, controller, start, tuple(keyframes), circle,
+                    offset, tuple(events))
+
+
+_ACTIONS = ("disable", "enable", "wrench", "clear_wrench", "threshold", "transition")
+
+
+def _event(e: Table, tasks: list[str], robot: RobotConfig) -> list[TimedCommand]:
+    t = e.number("t", check=non_negative, allowed="≥ 0 [s]")
+    actions = [a for a in _ACTIONS if e.has(a)]
+    if len(actions) != 1:
+        raise e.error("t", f"an event needs exactly one action of {', '.join(_ACTIONS)}; got {actions or 'none'}")
+    action = actions[0]
+
+    def task_name(key: str, value) -> str:
+        if value not in tasks:
+            raise e.error(key, f"{value!r} is not a task; tasks: {', '.join(tasks)}")
+        return value
+
+    out: list[TimedCommand] = []
+    if action in ("disable", "enable"):
+        out.append(TimedCommand(t, SetEnabled(task_name(action, e.string(action)), action == "enable")))
+    elif action == "transition":
+        out.append(TimedCommand(t, SetTransition(e.string("transition", choices=TRANSITIONS))))
+    elif action == "clear_wrench":
+        out.append(TimedCommand(t, ClearWrench(e.string("clear_wrench"))))
+    elif action == "threshold":
+        th = e.table("threshold")
+        task = task_name("threshold.task", th.string("task"))
+        value = th.number("max_reflected_inertia", check=positive, allowed="> 0 [kg or kg m²]")
+        th.finish()
+        out.append(TimedCommand(t, SetThreshold(task, value)))
+    else:
+        w = e.table("wrench")
+        wid = w.string("id")
+        link = w.string("link")
+        if link not in robot.urdf_info.links:
+            raise w.error("link", f"{link!r} is not a link; links: {', '.join(robot.urdf_info.links)}")
+
+        def vec(key: str) -> tuple[float, float, float]:
+            value = w.raw(key, [0.0, 0.0, 0.0])
+            if not isinstance(value, list) or len(value) != 3:
+                raise w.error(key, "expected 3 numbers")
+            return tuple(_checked(w, key, v) for v in value)
+
+        cmd = ApplyWrench(wid, link, vec("force"), vec("torque"), vec("point"))
+        w.finish()
+        out.append(TimedCommand(t, cmd))
+        if e.has("until"):
+            until = e.number("until", check=lambda x: x > t, allowed=f"> t = {t:g} [s]")
+            out.append(TimedCommand(until, ClearWrench(wid)))
+    if action != "wrench" and e.has("until"):
+        raise e.error("until", "only wrench events have an end time")
+    e.finish()
+    return out
+
+
+def _checked(table: Table, key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise table.error(key, f"expected finite numbers, got {value!r}")
+    return float(value)
