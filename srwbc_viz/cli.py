@@ -23,6 +23,23 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    from srwbc_viz.viz.app import App
+
+    import signal
+
+    app = App(host=args.host, port=args.port, scenario=args.scenario, sensing=args.sensing)
+    signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
+    print(f"srwbc-viz: serving on {app.url}  (Ctrl-C to stop)", flush=True)
+    try:
+        app.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
+    return 0
+
+
 def _run(args: argparse.Namespace) -> int:
     from srwbc_viz.sim.headless import run_scenario
     from srwbc_viz.sim.scenario import load_scenario
@@ -40,6 +57,12 @@ def _run(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("serve", help="the interactive simulation in the browser (what app.py runs)")
+    s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
+    s.add_argument("--port", type=int, default=8080, help="port (default 8080); a busy port is an error")
+    s.add_argument("--scenario", default="free", help="scenario to start with (default free)")
+    s.add_argument("--sensing", choices=("ideal", "observer"), default="ideal", help="external force sensing")
+    s.set_defaults(func=_serve)
     r = sub.add_parser("run", help="run a scenario headless, as fast as possible; write log and metrics")
     r.add_argument("scenario", help="scenario name in static_config/scenarios (e.g. free, sim1, sim2) or a .toml path")
     r.add_argument("--out", required=True, help="output directory")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ import pinocchio as pin
 from srwbc_viz.config import STATIC_CONFIG, RobotConfig, load_robot
 from srwbc_viz.errors import ConfigError
 
-__all__ = ["RobotModel"]
+__all__ = ["RobotModel", "Visual", "resolve_mesh_path"]
 
 
 class RobotModel:
@@ -218,3 +219,101 @@ RobotModel.mujoco_spec = _robot_mujoco_spec  # type: ignore[attr-defined]
 RobotModel.mujoco_spec.__doc__ = """MjSpec of the robot alone: bodies, joints (armature from the config,
 no limits), composite inertias, a site per URDF link (named as the link), visual primitives without
 contacts. The simulation adds floor, light and actuators."""
+
+
+# ------------------------------------------------------------------------------------------ viewer
+
+
+@dataclass(frozen=True)
+class Visual:
+    """One visual element of a link, for the viewer.
+
+    Attributes:
+        link: URDF link carrying it.
+        shape: "box", "cylinder", "sphere" or "mesh".
+        scale: Per-axis scale of the unit shape (box: extents; cylinder: radius, radius, length;
+            sphere: radius ×3; mesh: the URDF mesh scale).
+        origin: Pose in the link frame (4×4).
+        rgba: Colour, 0..1.
+        mesh: The mesh (shape "mesh" only), loaded with trimesh.
+    """
+
+    link: str
+    shape: str
+    scale: np.ndarray
+    origin: np.ndarray
+    rgba: np.ndarray
+    mesh: object | None = None
+
+
+def _package_dirs(urdf: Path) -> list[Path]:
+    """Where ``package://name/...`` may live: the URDF's ancestors, ROS_PACKAGE_PATH, and the share
+    directory of pip-installed example-robot-data."""
+    import os
+    import sys
+
+    dirs = list(urdf.resolve().parents)
+    dirs += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(":") if p]
+    dirs += [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
+    return dirs
+
+
+def resolve_mesh_path(filename: str, urdf: Path) -> Path:
+    """A URDF mesh filename (``package://``, ``file://`` or relative) as a file path."""
+    if filename.startswith("file://"):
+        return Path(filename[len("file://"):])
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        package, _, relative = rest.partition("/")
+        for base in _package_dirs(urdf):
+            candidate = base / package / relative
+            if candidate.is_file():
+                return candidate
+            candidate = base / relative
+            if base.name == package and candidate.is_file():
+                return candidate
+        raise ConfigError(urdf, "mesh", f"cannot resolve {filename!r}: package {package!r} not found "
+                          "next to the URDF, on ROS_PACKAGE_PATH or in example-robot-data")
+    path = Path(filename)
+    return path if path.is_absolute() else (urdf.parent / path)
+
+
+def _robot_visuals(robot: RobotModel) -> list[Visual]:
+    import trimesh
+    import yourdfpy
+
+    urdf = yourdfpy.URDF.load(str(robot.config.urdf), load_meshes=False, build_scene_graph=False,
+                              load_collision_meshes=False)
+    materials = {m.name: m for m in urdf.robot.materials}
+    out: list[Visual] = []
+    for link in urdf.robot.links:
+        for visual in link.visuals:
+            origin = visual.origin if visual.origin is not None else np.eye(4)
+            material = visual.material
+            if material is not None and material.color is None and material.name in materials:
+                material = materials[material.name]
+            rgba = (np.asarray(material.color.rgba, dtype=float) if material is not None and material.color is not None
+                    else np.array([0.7, 0.7, 0.72, 1.0]))
+            g = visual.geometry
+            if g.box is not None:
+                out.append(Visual(link.name, "box", np.asarray(g.box.size, dtype=float), origin, rgba))
+            elif g.cylinder is not None:
+                r, length = g.cylinder.radius, g.cylinder.length
+                out.append(Visual(link.name, "cylinder", np.array([r, r, length]), origin, rgba))
+            elif g.sphere is not None:
+                out.append(Visual(link.name, "sphere", np.full(3, g.sphere.radius), origin, rgba))
+            elif g.mesh is not None:
+                path = resolve_mesh_path(g.mesh.filename, robot.config.urdf)
+                mesh = trimesh.load(str(path), force="mesh")
+                scale = np.ones(3) if g.mesh.scale is None else np.broadcast_to(np.asarray(g.mesh.scale, float), (3,))
+                if material is None or material.color is None:
+                    try:  # the mesh file's own colour
+                        rgba = np.asarray(mesh.visual.main_color, dtype=float) / 255.0
+                    except Exception:
+                        pass
+                out.append(Visual(link.name, "mesh", scale.copy(), origin, rgba, mesh))
+    return out
+
+
+RobotModel.visuals = _robot_visuals  # type: ignore[attr-defined]
+RobotModel.visuals.__doc__ = "The URDF's visual elements with resolved meshes (for the viewer)."

@@ -15,6 +15,7 @@ from __future__ import annotations
 import gc
 import math
 import multiprocessing as mp
+import os
 import queue
 import time
 import traceback
@@ -258,6 +259,7 @@ class _Loop:
         self.tick_times: deque[float] = deque(maxlen=TIMING_WINDOW)
         self.rtf_window: deque[tuple[float, float]] = deque(maxlen=200)
         self.quit = False
+        self.priority = "normal"
         self.reset_stats()
 
     def reset_stats(self) -> None:
@@ -274,7 +276,7 @@ class _Loop:
         def quantile(p: float) -> float:
             return float(np.searchsorted(counts, p * total) * HIST_BIN_US) if total else 0.0
 
-        return {"seconds": round(wall, 3), "sim_seconds": round(self.engine.t - sim0, 3),
+        return {"priority": self.priority, "seconds": round(wall, 3), "sim_seconds": round(self.engine.t - sim0, 3),
                 "realtime_factor": round((self.engine.t - sim0) / wall / self.speed, 4) if wall > 0 else 0.0,
                 "ticks": self.ticks - ticks0, "tick_median_us": quantile(0.5), "tick_p99_us": quantile(0.99),
                 "lag_events": self.lag_events - lag0, "late_ticks": self.late_ticks - late0}
@@ -284,10 +286,12 @@ class _Loop:
         self.layout = TelemetryLayout.of(self.engine)
         self.frames = _frame_names(self.engine)
         self.telemetry = Telemetry(self.layout, create=True)
-        self.replies.put(("telemetry", self.telemetry.name, self.layout, self.scenario_name,
-                          tuple(self.engine.controller.task_names), tuple(self.engine.controller.kinds),
-                          tuple(self.engine.robot.joint_names), tuple(self.frames),
-                          str(self.engine.scenario.robot.source)))
+        ctrl = self.engine.controller
+        self.replies.put(("telemetry", self.telemetry.name, self.layout, {
+            "scenario": self.scenario_name, "tasks": tuple(ctrl.task_names), "kinds": tuple(ctrl.kinds),
+            "task_frames": tuple(getattr(t, "frame", None) for t in ctrl.tasks),
+            "offsets": tuple(int(o) for o in ctrl.offsets), "joints": tuple(self.engine.robot.joint_names),
+            "frames": tuple(self.frames), "robot": str(self.engine.scenario.robot.source)}))
         if old is not None:
             old.close(unlink=True)
 
@@ -353,7 +357,8 @@ class _Loop:
         dt = self.engine.dt
         wall0 = time.perf_counter()
         sim0 = self.engine.t
-        next_publish = 0.0
+        next_publish = 0.0       # in simulated time while running
+        next_publish_wall = 0.0  # in wall time while paused
         while not self.quit:
             # commands, never blocking
             while True:
@@ -366,11 +371,12 @@ class _Loop:
             if not stepping:
                 status = STATUS_DIVERGED if engine.diverged else STATUS_PAUSED
                 now = time.perf_counter()
-                if now >= next_publish:
+                if now >= next_publish_wall:
                     self.publish(status)
-                    next_publish = now + TELEMETRY_PERIOD
+                    next_publish_wall = now + TELEMETRY_PERIOD
                 time.sleep(0.002)
                 wall0, sim0 = time.perf_counter(), engine.t
+                next_publish = engine.t
                 continue
             t_start = time.perf_counter()
             engine.step()
@@ -406,10 +412,32 @@ class _Loop:
                 pass
 
 
+def _raise_priority() -> str:
+    """Best effort: ask the OS to prefer the loop over the GUI and the browser (needs privileges;
+    without them the loop runs at normal priority). Returns what was obtained."""
+    policy = os.environ.get("SRWBC_LOOP_PRIORITY", "nice")
+    if policy == "fifo":
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+            return "SCHED_FIFO 10"
+        except (OSError, AttributeError):
+            pass
+    if policy in ("nice", "fifo"):
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, -10)
+            return "nice -10"
+        except (OSError, AttributeError):
+            pass
+    return "normal"
+
+
 def _loop_main(scenario: str, sensing: str, speed: float, commands, replies) -> None:
     loop = None
     try:
+        priority = _raise_priority()
+        replies.put(("priority", priority))
         loop = _Loop(scenario, sensing, speed, commands, replies)
+        loop.priority = priority
         gc.collect()
         gc.freeze()  # long-lived objects leave the collector: young-generation passes stay short
         loop.run()
@@ -443,6 +471,7 @@ class SimProcess:
         self.acks: deque = deque(maxlen=100)
         self.crash: str | None = None
         self.last_stats: dict | None = None
+        self.priority = "unknown"
         self.process.start()
         deadline = time.time() + start_timeout
         while self.telemetry is None:
@@ -465,12 +494,11 @@ class SimProcess:
                 break
             timeout = 0.0
             if msg[0] == "telemetry":
-                _, name, layout, scenario, tasks, kinds, joints, frames, robot = msg
+                _, name, layout, info = msg
                 if self.telemetry is not None:
                     self.telemetry.close()
                 self.telemetry = Telemetry(layout, name=name)
-                self.info = dict(scenario=scenario, tasks=tasks, kinds=kinds, joints=joints, frames=frames,
-                                 robot=robot, generation=self.info.get("generation", 0) + 1)
+                self.info = {**info, "generation": self.info.get("generation", 0) + 1}
             elif msg[0] == "ack":
                 acks.append(msg[1:])
                 self.acks.append(msg[1:])
@@ -478,6 +506,8 @@ class SimProcess:
                 self.crash = msg[1]
             elif msg[0] == "stats":
                 self.last_stats = msg[1]
+            elif msg[0] == "priority":
+                self.priority = msg[1]
         return acks
 
     def stats(self, timeout: float = 10.0) -> dict:

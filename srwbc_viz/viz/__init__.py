@@ -1,0 +1,1 @@
+"""The browser GUI (viser): reads the simulation's telemetry, sends it commands."""

@@ -1,0 +1,132 @@
+"""The realtime loop process: paced 1 kHz stepping, telemetry at ≥ 60 Hz without blocking, validated
+commands, pause/step/speed, divergence handling and death detection by the parent."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from srwbc_viz.errors import SrwbcError
+from srwbc_viz.sim import commands as C
+from srwbc_viz.sim.realtime import STATUS_DIVERGED, STATUS_PAUSED, STATUS_RUNNING, SimProcess
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with SimProcess("free") as sp:
+        yield sp
+
+
+def wait_for(sim: SimProcess, predicate, timeout: float = 10.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        frame = sim.latest()
+        if frame is not None and predicate(frame):
+            return frame
+        time.sleep(0.02)
+    raise AssertionError("condition not reached in time")
+
+
+def test_loop_runs_in_realtime_and_publishes_telemetry_at_60_hz_or_more(sim):
+    frame = wait_for(sim, lambda f: f["t"] > 0.5)
+    _, k = sim.telemetry.since(0)
+    t0, w0 = frame["t"], time.time()
+    time.sleep(1.5)
+    frames, _ = sim.telemetry.since(k)
+    last = frames[-1]
+    assert len(frames) / 1.5 >= 60.0
+    assert (last["t"] - t0) / (time.time() - w0) == pytest.approx(1.0, abs=0.15)
+    assert last["status"] == STATUS_RUNNING and last["q"].shape == (20,)
+    assert np.all(np.diff([f["t"] for f in frames]) > 0)
+
+
+def test_commands_are_acknowledged_or_rejected_without_effect(sim):
+    ok, reason = sim.request(C.SetThreshold("left_tcp_position", 30.0))
+    assert ok and reason == ""
+    wait_for(sim, lambda f: f["max_refl_setting"][3] == 30.0)
+    ok, reason = sim.request(C.SetThreshold("left_tcp_position", -5.0))
+    assert not ok and "> 0" in reason
+    ok, reason = sim.request(C.SetSpeed(100.0))
+    assert not ok and "speed" in reason
+    time.sleep(0.1)
+    assert sim.latest()["max_refl_setting"][3] == 30.0
+    assert sim.request(C.SetThreshold("left_tcp_position", 25.0))[0]
+
+
+def test_disable_and_enable_fade_activations_in_telemetry(sim):
+    i = 9  # left_tcp_position occupies stacked rows 9..11
+    sim.request(C.SetEnabled("left_tcp_position", False))
+    wait_for(sim, lambda f: np.all(f["act"][i:i + 3] == 0.0) and f["enabled"][3] == 0)
+    sim.request(C.SetEnabled("left_tcp_position", True))
+    wait_for(sim, lambda f: np.all(f["act"][i:i + 3] == 1.0) and f["enabled"][3] == 1)
+
+
+def test_pause_single_step_resume_and_speed(sim):
+    sim.request(C.Pause())
+    paused = wait_for(sim, lambda f: f["status"] == STATUS_PAUSED)
+    time.sleep(0.3)
+    still = sim.latest()
+    assert still["t"] == paused["t"]
+    sim.request(C.SingleStep(10))
+    stepped = wait_for(sim, lambda f: f["t"] >= paused["t"] + 0.0095)
+    time.sleep(0.2)
+    assert sim.latest()["t"] == pytest.approx(paused["t"] + 0.010, abs=1e-9) and stepped["status"] != STATUS_RUNNING
+    sim.request(C.SetSpeed(0.5))
+    sim.request(C.Resume())
+    start = wait_for(sim, lambda f: f["status"] == STATUS_RUNNING)
+    w0 = time.time()
+    time.sleep(1.5)
+    end = sim.latest()
+    assert (end["t"] - start["t"]) / (time.time() - w0) == pytest.approx(0.5, abs=0.1)
+    sim.request(C.SetSpeed(1.0))
+
+
+def test_wrench_shows_in_telemetry_and_moves_the_tcp(sim):
+    p0 = wait_for(sim, lambda f: True)["frame_pos"][1].copy()  # frames: platform, right_tcp, left_tcp
+    sim.request(C.ApplyWrench("t", "right_tcp", force=(0.0, 0.0, 40.0)))
+    frame = wait_for(sim, lambda f: f["wrench_active"][0] == 1 and f["frame_pos"][1][2] - p0[2] > 0.035)
+    assert frame["wrench_force"][0] == pytest.approx([0.0, 0.0, 40.0])
+    assert frame["wrench_id"][0] == b"t"
+    sim.request(C.ClearWrench("t"))
+    wait_for(sim, lambda f: f["wrench_active"][0] == 0 and abs(f["frame_pos"][1][2] - p0[2]) < 1e-3)
+
+
+def test_divergence_pauses_with_a_message_and_reset_recovers(sim):
+    sim.request(C.SetGains("posture", damping=(1e5,) * 20))
+    frame = wait_for(sim, lambda f: f["status"] == STATUS_DIVERGED)
+    assert b"beyond the limit" in frame["message"] or b"non-finite" in frame["message"]
+    assert sim.alive
+    ok, reason = sim.request(C.Resume())
+    assert not ok and "reset" in reason
+    sim.request(C.Reset())
+    sim.request(C.Resume())
+    frame = wait_for(sim, lambda f: f["status"] == STATUS_RUNNING and f["t"] > 0.2)
+    assert frame["message"] == b"" and np.abs(frame["err"]).max() < 1e-3
+
+
+def test_load_scenario_replaces_the_telemetry(sim):
+    generation = sim.info["generation"]
+    assert sim.request(C.LoadScenario("free"))[0]
+    sim.poll(timeout=1.0)
+    assert sim.info["generation"] == generation + 1
+    wait_for(sim, lambda f: f["t"] > 0.1)
+    ok, reason = sim.request(C.LoadScenario("no_such_scenario"))
+    assert not ok and "no scenario" in reason
+
+
+def test_parent_detects_a_dead_loop_process():
+    sp = SimProcess("free")
+    try:
+        wait_for(sp, lambda f: f["t"] > 0.1)
+        os.kill(sp.process.pid, signal.SIGKILL)
+        sp.process.join(timeout=10)
+        assert not sp.alive
+        assert "exit code -9" in sp.death_message()
+        with pytest.raises(SrwbcError, match="died"):
+            sp.request(C.Pause(), timeout=2.0)
+    finally:
+        sp.close()

@@ -1,0 +1,256 @@
+"""The engine between controller and world: impedance under wrenches, commands, divergence, the
+observer, scenarios and headless runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from srwbc_viz.config import REPO_ROOT
+from srwbc_viz.errors import ConfigError
+from srwbc_viz.sim import commands as C
+from srwbc_viz.sim.engine import Engine
+from srwbc_viz.sim.headless import run_scenario
+from srwbc_viz.sim.scenario import JointTrajectory, PlatformCircle, load_scenario
+
+
+@pytest.fixture(scope="module")
+def free():
+    return load_scenario("free")
+
+
+def run(engine: Engine, seconds: float) -> None:
+    for _ in range(int(round(seconds / engine.dt))):
+        engine.step()
+
+
+def test_free_scenario_holds_the_home_pose(free):
+    """With no input the robot stays at rest at its reference (all task errors ~0)."""
+    e = Engine(free)
+    run(e, 1.0)
+    assert np.abs(e.last.diagnostics.error).max() < 1e-6
+    assert np.abs(e.last.dq).max() < 1e-6 and e.diverged is None
+
+
+def test_wrench_gives_the_desired_impedance_and_is_decoupled(free):
+    """50 N at the left TCP along y: the TCP moves F/K along y (K = 1000 N/m), the right TCP and the
+    platform do not move (external force decoupling (23e)); releasing the force brings it back."""
+    e = Engine(free)
+    run(e, 0.2)
+    left0, _ = e.world.link_pose("left_tcp")
+    right0, _ = e.world.link_pose("right_tcp")
+    e.apply(C.ApplyWrench("push", "left_tcp", force=(0.0, 50.0, 0.0)))
+    run(e, 3.0)
+    left1, _ = e.world.link_pose("left_tcp")
+    right1, _ = e.world.link_pose("right_tcp")
+    assert left1 - left0 == pytest.approx([0.0, 50.0 / 1000.0, 0.0], abs=1e-4)
+    assert np.abs(right1 - right0).max() < 1e-5
+    assert np.abs(e.last.q[:3]).max() < 1e-4  # platform
+    e.apply(C.ClearWrench("push"))
+    run(e, 3.0)
+    left2, _ = e.world.link_pose("left_tcp")
+    assert np.abs(left2 - left0).max() < 1e-4
+
+
+def test_spring_wrench_pulls_towards_its_target(free):
+    """A drag (spring wrench) pulls the grabbed point towards the target; equilibrium where the
+    spring and the task stiffness balance: Δ = k_s/(k_s + K)·offset."""
+    e = Engine(free)
+    run(e, 0.1)
+    p0, _ = e.world.link_pose("right_tcp")
+    target = p0 + np.array([0.0, 0.0, 0.1])
+    e.apply(C.SpringWrench("drag", "right_tcp", target=tuple(target), stiffness=500.0, damping=50.0))
+    run(e, 3.0)
+    p1, _ = e.world.link_pose("right_tcp")
+    assert p1[2] - p0[2] == pytest.approx(0.1 * 500 / (500 + 1000), rel=0.02)
+
+
+def test_moved_target_is_tracked(free):
+    """Moving a TCP target makes the task track it; clearing it returns to the scenario reference."""
+    e = Engine(free)
+    run(e, 0.1)
+    p0, _ = e.world.link_pose("left_tcp")
+    e.apply(C.SetTarget("left_tcp_position", tuple(p0 + [0.05, -0.03, 0.02])))
+    run(e, 3.0)
+    p1, _ = e.world.link_pose("left_tcp")
+    assert p1 - p0 == pytest.approx([0.05, -0.03, 0.02], abs=1e-4)
+    e.apply(C.ClearTarget("left_tcp_position"))
+    run(e, 3.0)
+    assert np.abs(e.world.link_pose("left_tcp")[0] - p0).max() < 1e-4
+
+
+BAD_COMMANDS = [
+    (C.SetEnabled("nose", False), "unknown task"),
+    (C.SetThreshold("platform", -1.0), "> 0"),
+    (C.SetThreshold("platform", float("nan")), "> 0"),
+    (C.SetActivationWidth("posture", 1.5), "(0, 1)"),
+    (C.SetGains("right_tcp_position", stiffness=(1.0, 2.0)), "3 finite numbers"),
+    (C.SetGains("right_tcp_position", damping=(-1.0, 2.0, 3.0)), "≥ 0"),
+    (C.ApplyWrench("w", "nose", force=(1.0, 0.0, 0.0)), "unknown link"),
+    (C.ApplyWrench("w", "left_tcp", force=(1e9, 0.0, 0.0)), "magnitude"),
+    (C.ApplyWrench("", "left_tcp"), "non-empty id"),
+    (C.SetTarget("left_tcp_orientation", (1.0, 2.0)), "rotation matrix or quaternion"),
+    (C.SetTransition("soft"), "smooth, hard or dls"),
+    (C.ClearWrench("ghost"), "no wrench"),
+    (C.Pause(), "not an engine command"),
+]
+
+
+@pytest.mark.parametrize("cmd, reason", BAD_COMMANDS, ids=[type(c).__name__ + ":" + r for c, r in BAD_COMMANDS])
+def test_bad_commands_are_rejected_with_a_reason_and_never_applied(free, cmd, reason):
+    e = Engine(free)
+    run(e, 0.05)
+    before = (e.controller._delta.copy(), e.controller._Kbar.copy(), e.controller._Dbar.copy(),
+              dict(e.wrenches), dict(e.targets), e.controller.params)
+    with pytest.raises(C.CommandError, match=None) as err:
+        e.apply(cmd)
+    assert reason in str(err.value)
+    after = (e.controller._delta, e.controller._Kbar, e.controller._Dbar, e.wrenches, e.targets, e.controller.params)
+    assert all(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(before, after, strict=True))
+
+
+def test_divergence_pauses_and_reset_recovers(free):
+    """Destabilising gains make the state blow up: the engine records why and refuses to step;
+    reset restores the scenario (controller included) and it runs again."""
+    e = Engine(free)
+    run(e, 0.05)
+    e.apply(C.SetGains("posture", damping=(1e5,) * 20))
+    with pytest.raises(Exception, match="diverged"):
+        run(e, 1.0)
+    assert e.diverged and ("beyond the limit" in e.diverged or "non-finite" in e.diverged)
+    e.apply(C.Reset())
+    assert e.diverged is None
+    run(e, 0.5)
+    assert e.diverged is None and np.abs(e.last.diagnostics.error).max() < 1e-6
+
+
+def test_momentum_observer_converges_to_the_external_torque(free):
+    """With sensing='observer' the estimate r converges to the true τ_ext (ṙ = K_O (τ_ext − r))."""
+    e = Engine(free, sensing="observer")
+    run(e, 0.2)
+    e.apply(C.ApplyWrench("push", "left_arm_4_link", force=(10.0, -20.0, 15.0), torque=(0.0, 2.0, 0.0)))
+    run(e, 1.0)
+    true = e.last.tau_ext
+    assert np.linalg.norm(true) > 5.0
+    assert np.linalg.norm(e.observer.r - true) < 0.02 * np.linalg.norm(true)
+
+
+def test_platform_complies_through_the_admittance_interface(free):
+    """A push on the platform: the velocity-servoed platform follows the admittance, which renders the
+    platform task's impedance: steady displacement F/K (K = 400 N/m). The velocity servo holds
+    against the push with a small offset from the admittance state, F/(k_v·k_p) = 0.25 mm."""
+    e = Engine(free)
+    run(e, 0.05)
+    e.apply(C.ApplyWrench("push", "platform", force=(20.0, 0.0, 0.0), point=(0.0, 0.0, 0.25)))
+    run(e, 4.0)
+    q, _dq = e.world.state()
+    assert q[e.robot.index("platform_x")] == pytest.approx(20.0 / 400.0, rel=0.01)
+    assert np.abs(e.q_adm - q[e.platform_idx]).max() < 20.0 / (4000.0 * 20.0) + 1e-5
+
+
+def test_spline_reference_is_c2_and_hits_its_keys():
+    """The joint reference passes through its key postures with continuous q̇ and q̈."""
+    traj = JointTrajectory([0.0, 1.0, 2.5, 4.0], np.array([[0.0, 1.0], [0.5, 0.0], [-0.3, 2.0], [0.2, 1.0]]))
+    for t, key in zip([0.0, 1.0, 2.5, 4.0], traj.postures, strict=True):
+        assert traj(t)[0] == pytest.approx(key)
+    assert np.allclose(traj(0.0)[1], 0.0) and np.allclose(traj(4.0)[1], 0.0)
+    for t in (1.0, 2.5):
+        below, above = traj(t - 1e-7), traj(t + 1e-7)
+        assert np.allclose(below[1], above[1], atol=1e-5) and np.allclose(below[2], above[2], atol=1e-4)
+    h = 1e-5
+    for t in (0.3, 1.7, 3.2):
+        assert np.allclose((traj(t + h)[0] - traj(t - h)[0]) / (2 * h), traj(t)[1], atol=1e-6)
+        assert np.allclose((traj(t + h)[1] - traj(t - h)[1]) / (2 * h), traj(t)[2], atol=1e-4)
+
+
+def test_platform_circle_is_smooth_and_round():
+    c = PlatformCircle(radius=0.5, period=8.0, start=1.0, ramp=1.5, end=15.0)
+    h = 1e-5
+    for t in (0.5, 1.5, 2.4, 6.0, 14.0, 16.0):
+        pos, vel, acc = c.offset(t)
+        assert np.allclose((c.offset(t + h)[0] - c.offset(t - h)[0]) / (2 * h), vel, atol=1e-6)
+        assert np.allclose((c.offset(t + h)[1] - c.offset(t - h)[1]) / (2 * h), acc, atol=1e-4)
+        assert np.linalg.norm(pos - [0.0, 0.5]) == pytest.approx(0.5)  # on the circle around (0, R)
+    assert np.linalg.norm(c.offset(6.0)[1]) == pytest.approx(2 * np.pi * 0.5 / 8.0)
+
+
+SCENARIO_ERRORS = [
+    ('[scenario]\nname = "x"\nspeed = 3\n', "scenario.speed", "unknown key"),
+    ('[scenario]\nname = "x"\n[[event]]\nt = 1.0\ndisable = "elbow"\n', "event[1].disable", "is not a task"),
+    ('[scenario]\nname = "x"\n[[event]]\nt = 1.0\n', "event[1].t", "exactly one action"),
+    ('[scenario]\nname = "x"\n[initial.offset]\nknee = 0.1\n', "initial.offset.knee", "not a movable joint"),
+    ('[scenario]\nname = "x"\n[task.right_tcp_position]\nstiffness = [1, 2]\n', "task.right_tcp_position.stiffness",
+     "expected 3 numbers"),
+    ('[scenario]\nname = "x"\n[[reference.keyframe]]\nt = 2.0\njoints = { torso_1 = 0.1 }\n'
+     '[[reference.keyframe]]\nt = 1.0\njoints = { torso_1 = 0.2 }\n', "reference.keyframe[2].t", "later than"),
+    ('[scenario]\nname = "x"\n[[event]]\nt = 1.0\nwrench = { id = "w", link = "hand" }\n', "event[1].wrench.link",
+     "is not a link"),
+]
+
+
+@pytest.mark.parametrize("text, key, reason", SCENARIO_ERRORS, ids=[e[1] for e in SCENARIO_ERRORS])
+def test_scenario_errors_name_file_and_key(tmp_path, text, key, reason):
+    path = tmp_path / "bad.toml"
+    robot = REPO_ROOT / "static_config" / "robot.toml"
+    controller = REPO_ROOT / "static_config" / "controller.toml"
+    path.write_text(text.replace('name = "x"\n', f'name = "x"\nrobot = "{robot}"\ncontroller = "{controller}"\n', 1))
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    message = str(err.value)
+    assert message.startswith(f"{path}: {key}: ") and reason in message and "\n" not in message
+
+
+def test_cli_bad_input_fails_before_running_with_one_line_and_exit_code_2(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('[scenario]\nname = "x"\nduration = -1\n')
+    proc = subprocess.run([sys.executable, "-m", "srwbc_viz.cli", "run", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=REPO_ROOT, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "scenario.duration" in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_headless_run_writes_log_and_metrics(tmp_path):
+    """`srwbc-viz run` writes log.npz with the documented keys and metrics.json."""
+    proc = subprocess.run([sys.executable, "-m", "srwbc_viz.cli", "run", "free", "--out", str(tmp_path),
+                           "--duration", "0.3", "--quiet"], capture_output=True, text=True, cwd=REPO_ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["sim_time_s"] == pytest.approx(0.3) and metrics["diverged"] is False and metrics["wall_time_s"] > 0
+    log = np.load(tmp_path / "log.npz")
+    assert log["t"].shape == (300,) and log["q"].shape == (300, 20) and log["tau"].shape == (300, 20)
+    assert list(log["task_names"])[0] == "platform"
+    for i, m in enumerate([3, 3, 3, 3, 3, 20], start=1):
+        for key in ("err", "act", "sigma", "fext"):
+            assert log[f"{key}_{i}"].shape == (300, m)
+
+
+def test_events_disable_and_wrench_in_a_scenario(tmp_path):
+    """Timed events: a task is disabled (its activations fade to 0) and a wrench starts and stops."""
+    path = tmp_path / "events.toml"
+    path.write_text(f'''[scenario]
+name = "events"
+robot = "{REPO_ROOT / 'static_config' / 'robot.toml'}"
+controller = "{REPO_ROOT / 'static_config' / 'controller.toml'}"
+duration = 2.0
+[controller]
+fade_time = 0.3
+[[event]]
+t = 0.1
+disable = "left_tcp_orientation"
+[[event]]
+t = 0.2
+wrench = {{ id = "w", link = "right_tcp", force = [0.0, 0.0, 20.0] }}
+until = 1.0
+''')
+    log, metrics = run_scenario(load_scenario(path), tmp_path / "out", progress=False)
+    t = log["t"]
+    assert np.all(log["act_5"][t > 0.5] == 0.0) and np.all(log["act_5"][t < 0.09] == 1.0)
+    fz = log["fext_2"][:, 2]
+    assert np.all(fz[(t > 0.21) & (t < 0.99)] == 20.0) and np.all(fz[t > 1.01] == 0.0)
+    assert not metrics["diverged"]
