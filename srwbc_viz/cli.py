@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+import numpy as np
+
 from srwbc_viz.errors import SrwbcError
 
 __all__ = ["main"]
@@ -54,6 +56,69 @@ def _run(args: argparse.Namespace) -> int:
     return 1 if metrics["diverged"] else 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from srwbc_viz import analysis
+    from srwbc_viz.sim.headless import run_many
+    from srwbc_viz.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)  # validate before starting workers
+    out = Path(args.out)
+    modes = ("smooth", "hard", "dls")
+    jobs = [{"scenario": str(scenario.source), "transition": m, "out": str(out / m), "duration": args.duration}
+            for m in modes]
+    results = run_many(jobs, workers=args.workers)
+    logs = {m: analysis.load_log(out / m / "log.npz") for m in modes}
+    mask = analysis.singular_mask(logs["smooth"])  # one set of singular intervals for every mode
+    per_mode = {m: analysis.sim1_metrics(logs[m], mask) for m in modes}
+    comparison = {"scenario": scenario.name, **analysis.comparison_metrics(per_mode),
+                  "diverged": {m: r["metrics"]["diverged"] for m, r in zip(modes, results, strict=True)}}
+    analysis.figure_comparison(logs, out / "comparison.png")
+    analysis.write_json(out / "comparison.json", comparison)
+    print(json.dumps(comparison, indent=2))
+    print(f"wrote {out}/comparison.png, {out}/comparison.json and one run per mode in {out}/<mode>/", file=sys.stderr)
+    return 0
+
+
+def _range(text: str) -> list[float]:
+    try:
+        lo, hi, count = text.split(":")
+        values = np.linspace(float(lo), float(hi), int(count))
+    except ValueError:
+        raise SrwbcError(f"--h-ratio must be START:STOP:COUNT (e.g. 0.1:0.9:9), got {text!r}") from None
+    if not (np.all(values > 0) and np.all(values < 1)) or len(values) < 1:
+        raise SrwbcError(f"--h-ratio values must lie in (0, 1), got {text!r}")
+    return [round(float(v), 6) for v in values]
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from srwbc_viz import analysis
+    from srwbc_viz.sim.headless import run_many
+    from srwbc_viz.sim.scenario import load_scenario
+
+    ratios = _range(args.h_ratio)
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    jobs = [{"scenario": str(scenario.source), "controller": {"activation_width_ratio": r},
+             "out": str(out / f"h{r:.3f}"), "duration": args.duration} for r in ratios]
+    results = run_many(jobs, workers=args.workers)
+    rows = []
+    for r, result in zip(ratios, results, strict=True):
+        log = analysis.load_log(Path(result["out"]) / "log.npz")
+        m = analysis.sim1_metrics(log)
+        rows.append({"h_ratio": r, "max_tau_rate": m["max_tau_rate"], "p99_tau_rate": m["p99_tau_rate"],
+                     "rms_tcp_error_mm": round(1000 * analysis.rms_tcp_error(log), 3),
+                     "diverged": result["metrics"]["diverged"]})
+    analysis.figure_sweep(rows, out / "sweep.png")
+    analysis.write_json(out / "sweep.json", {"scenario": scenario.name, "rows": rows})
+    print(json.dumps(rows, indent=2))
+    print(f"wrote {out}/sweep.png, {out}/sweep.json", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -73,6 +138,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="external forces for the controller: ideal, or τ_ext from a momentum observer")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
+    c = sub.add_parser("compare", help="run a scenario with smooth, hard and dls transitions and overlay them")
+    c.add_argument("scenario", help="scenario name or path (e.g. sim1)")
+    c.add_argument("--out", required=True, help="output directory")
+    c.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    c.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    c.set_defaults(func=_compare)
+    w = sub.add_parser("sweep", help="sweep the activation width h/δ of a scenario (parallel runs)")
+    w.add_argument("scenario", help="scenario name or path (e.g. sim1)")
+    w.add_argument("--h-ratio", default="0.1:0.9:9", help="START:STOP:COUNT of h/δ (default 0.1:0.9:9)")
+    w.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    w.add_argument("--out", required=True, help="output directory")
+    w.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    w.set_defaults(func=_sweep)
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")

@@ -374,7 +374,7 @@ def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
     fade_time = c.number("fade_time", 1.0, check=non_negative, allowed="≥ 0 [s]")
     nsc = c.boolean("null_space_compliance", False)
     mu_mode = c.string("mu_mode", "numeric", MU_MODES)
-    mu_rate = c.number("mu_rate_limit", 200.0, check=lambda x: x > 0, allowed="> 0 [1/s²] (inf: off)")
+    mu_rate = c.number("mu_rate_limit", 20.0, check=lambda x: x > 0, allowed="> 0 [1/s²] (inf: off)")
     c.finish()
 
     raw_tasks = top.raw("task")

@@ -153,12 +153,18 @@ def test_platform_complies_through_the_admittance_interface(free):
 
 
 def test_spline_reference_is_c2_and_hits_its_keys():
-    """The joint reference passes through its key postures with continuous q̇ and q̈."""
-    traj = JointTrajectory([0.0, 1.0, 2.5, 4.0], np.array([[0.0, 1.0], [0.5, 0.0], [-0.3, 2.0], [0.2, 1.0]]))
-    for t, key in zip([0.0, 1.0, 2.5, 4.0], traj.postures, strict=True):
-        assert traj(t)[0] == pytest.approx(key)
-    assert np.allclose(traj(0.0)[1], 0.0) and np.allclose(traj(4.0)[1], 0.0)
-    for t in (1.0, 2.5):
+    """Each joint passes through its own keys with continuous q̇ and q̈, at rest (zero velocity and
+    acceleration) at its first and last key; a joint without keys holds its start value."""
+    keys = {0: [(1.0, 0.5), (2.5, -0.3), (4.0, 0.2)], 1: [(2.0, 2.0), (3.0, 1.0)]}
+    traj = JointTrajectory(np.array([0.0, 1.0, 0.7]), keys)
+    for j, ks in keys.items():
+        for t, value in [(0.0, traj.start[j])] + ks:
+            assert traj(t)[0][j] == pytest.approx(value)
+    assert np.allclose(traj(0.0)[1], 0.0) and np.allclose(traj(4.0)[1], 0.0) and traj(3.0)[1][1] == 0.0
+    for t in (0.0, 3.0, 4.0):  # starting and stopping are C² too
+        assert np.allclose(traj(t - 1e-7)[2], traj(t + 1e-7)[2], atol=1e-4)
+    assert np.all(np.array([traj(t)[0][2] for t in np.linspace(0, 5, 11)]) == 0.7)
+    for t in (1.0, 2.5, 2.0, 4.0, 3.0):
         below, above = traj(t - 1e-7), traj(t + 1e-7)
         assert np.allclose(below[1], above[1], atol=1e-5) and np.allclose(below[2], above[2], atol=1e-4)
     h = 1e-5
@@ -186,7 +192,8 @@ SCENARIO_ERRORS = [
     ('[scenario]\nname = "x"\n[task.right_tcp_position]\nstiffness = [1, 2]\n', "task.right_tcp_position.stiffness",
      "expected 3 numbers"),
     ('[scenario]\nname = "x"\n[[reference.keyframe]]\nt = 2.0\njoints = { torso_1 = 0.1 }\n'
-     '[[reference.keyframe]]\nt = 1.0\njoints = { torso_1 = 0.2 }\n', "reference.keyframe[2].t", "later than"),
+     '[[reference.keyframe]]\nt = 1.0\njoints = { torso_1 = 0.2 }\n', "reference.keyframe[2].t",
+     "later than the previous key of torso_1"),
     ('[scenario]\nname = "x"\n[[event]]\nt = 1.0\nwrench = { id = "w", link = "hand" }\n', "event[1].wrench.link",
      "is not a link"),
 ]

@@ -4,10 +4,10 @@
 
   * Platform (3 DOF, holonomic): platform_x, platform_y (prismatic), platform_yaw (revolute).
     On the real robot the platform is velocity-controlled through an admittance interface; the
-    inertia of the link "platform" is that admittance's modelled (virtual) inertia, 2 kg and
+    inertia of the link "platform" is that admittance's modelled (virtual) inertia, 1.5 kg and
     0.8 kg m^2, chosen light so that the platform task's reflected mass (which includes the rigidly
     carried upper body) stays below the paper's 25 kg limit in normal poses.
-  * Torso (3 DOF): torso_1 yaw, torso_2 and torso_3 pitch (as on Rollin' Justin); 8.5 kg with head.
+  * Torso (3 DOF): torso_1 yaw, torso_2 and torso_3 pitch (as on Rollin' Justin); 7 kg with head.
   * Two 7-DOF anthropomorphic arms (roll-pitch alternation like a DLR/KUKA lightweight arm:
     0.40 m shoulder-elbow, 0.39 m elbow-wrist, 0.158 m wrist-TCP), 14.5 kg each. At all arm joints
     zero the arm is stretched sideways along the shoulder line: a singular configuration whose
@@ -51,7 +51,7 @@
   <link name="platform">
     <inertial>
       <origin xyz="0 0 0.25" rpy="0 0 0"/>
-      <mass value="2"/>
+      <mass value="1.5"/>
       <inertia ixx="0.5" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.8"/>
     </inertial>
     <visual>
@@ -95,8 +95,8 @@
   <link name="torso_1_link">
     <inertial>
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
-      <mass value="2"/>
-      <inertia ixx="0.00666667" ixy="0" ixz="0" iyy="0.00666667" iyz="0" izz="0.01"/>
+      <mass value="1.5"/>
+      <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.0075"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
@@ -114,8 +114,8 @@
   <link name="torso_2_link">
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
-      <mass value="2.5"/>
-      <inertia ixx="0.0330833" ixy="0" ixz="0" iyy="0.0330833" iyz="0" izz="0.015125"/>
+      <mass value="2"/>
+      <inertia ixx="0.0264667" ixy="0" ixz="0" iyy="0.0264667" iyz="0" izz="0.0121"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -133,8 +133,8 @@
   <link name="torso_3_link">
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
-      <mass value="4"/>
-      <inertia ixx="0.0604333" ixy="0" ixz="0" iyy="0.0604333" iyz="0" izz="0.0392"/>
+      <mass value="3.5"/>
+      <inertia ixx="0.0528792" ixy="0" ixz="0" iyy="0.0528792" iyz="0" izz="0.0343"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>

@@ -61,7 +61,7 @@ class ControllerParams:
     fade_time: float = 1.0
     null_space_compliance: bool = False
     mu_mode: str = "numeric"
-    mu_rate_limit: float = 200.0
+    mu_rate_limit: float = 20.0
 
     def __post_init__(self):
         if self.transition not in TRANSITION_MODES:
@@ -120,15 +120,20 @@ class Decomposition:
     def V(self, i: int) -> np.ndarray:
         return self.V_all[:, self._s(i)][:, : self.rank[i]]
 
+    def _retained(self, i: int):
+        k = self.rank[i]
+        keep = self.activation(i)[:k] > 0
+        return self.U(i)[:, keep], self.sigma(i)[:k][keep]
+
     def Lambda(self, i: int) -> np.ndarray:
-        """Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A²Σ⁻² Uᵢᵀ ((13) with the shaped matrices)."""
-        U, s, a = self.U(i), self.sigma(i)[: self.rank[i]], self.activation(i)[: self.rank[i]]
-        return (U * (a * a / (s * s))) @ U.T
+        """Λᵢ = Uᵢ Σᵢ⁻² Uᵢᵀ (13) over the retained directions (a > 0); = J̄ᵢ^#ᵀ M J̄ᵢ^# for A ∈ {0, 1}."""
+        U, s = self._retained(i)
+        return (U / (s * s)) @ U.T
 
     def Lambda_pinv(self, i: int) -> np.ndarray:
-        """Λᵢ^# = J̄ᵢ M⁻¹ J̄ᵢᵀ = Uᵢ A²Σ² Uᵢᵀ."""
-        U, s, a = self.U(i), self.sigma(i)[: self.rank[i]], self.activation(i)[: self.rank[i]]
-        return (U * (a * a * s * s)) @ U.T
+        """Λᵢ^# = Uᵢ Σᵢ² Uᵢᵀ (13) over the retained directions; = J̄ᵢ M⁻¹ J̄ᵢᵀ for A ∈ {0, 1}."""
+        U, s = self._retained(i)
+        return (U * (s * s)) @ U.T
 
     def N(self, i: int) -> np.ndarray:
         """Nᵢ = I − Σ_{j≤i} L Vⱼ Aⱼ Vⱼᵀ L⁻¹ (18b); N(-1) = N₀ = I."""

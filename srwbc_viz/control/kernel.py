@@ -21,9 +21,16 @@ Level data is stored stacked, level i in rows/columns off[i]:off[i+1] ("its bloc
   V (n, Σm)            Vᵢ in the block's columns
   (shaped J̄ᵢ = Uᵢ Aᵢ Σᵢ Vᵢᵀ Lᵀ (18a) is applied in this factored form, never formed)
   Jsh (n, Σm)          shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)
-Every level matrix of the control law is Uᵢ f(Σ, A) Uᵢᵀ and is applied to vectors in that form:
-  Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A² Σ⁻² Uᵢᵀ,   Λᵢ^# = J̄ᵢ M⁻¹ J̄ᵢᵀ = Uᵢ A² Σ² Uᵢᵀ   ((13) with the shaped
-  matrices), ΛᵢΛᵢ^# = Uᵢ A⁴ Uᵢᵀ, (J̄ᵢ J̄ᵢ^#)ᵀ = Uᵢ A² Uᵢᵀ. For A ∈ {0, 1} these are the paper's.
+Every level matrix of the control law is Uᵢ f(Σ, A) Uᵢᵀ and is applied to vectors in that form.
+The activation enters J̄ᵢ, J̄ᵢ^# and Nᵢ, as (18a)–(18b) say; the task inertia and its pseudoinverse
+follow (13) over the directions the level retains (a > 0):
+  Λᵢ = Uᵣ Σᵣ⁻² Uᵣᵀ,  Λᵢ^# = Uᵣ Σᵣ² Uᵣᵀ,  ΛᵢΛᵢ^# = Uᵣ Uᵣᵀ   (r: directions with a > 0)
+so a fading direction keeps its stiffness and damping and loses authority only through J̄ᵢᵀ (τ ∝ a,
+continuous). Terms built from the shaped matrices stay shaped: (J̄ᵢ J̄ᵢ^#)ᵀ = Uᵢ A² Uᵢᵀ in (23e),
+μ from the shaped J̄^#; and (30) uses J̄ᵢ J̄ᵢ^# for ΛᵢΛᵢ^# (equal for A ∈ {0, 1} by (14)) so that
+the posture level's external force stays continuous while a task fades. For A ∈ {0, 1} every
+definition is the paper's. (Measured on sim1: the alternative Λᵢ = J̄ᵢ^#ᵀ M J̄ᵢ^# = Uᵢ A²Σ⁻² Uᵢᵀ,
+which fades the gains with a⁸, doubles the tracking error of fading tasks for no smoother torque.)
 """
 
 from __future__ import annotations
@@ -570,14 +577,15 @@ def differentiate_jsharp(Jsh, Jsh_prev, Jsh_dot, dt, rate_limit, has_history):
 
 @_jit
 def _coeff(kind, s, a):
+    """Coefficient of direction (σ, a) in a level operator, see the module docstring."""
     if a == 0.0:
         return 0.0
     if kind == _LAMBDA:
-        return a * a / (s * s)
+        return 1.0 / (s * s)
     if kind == _LAMBDA_PINV:
-        return a * a * s * s
+        return s * s
     if kind == _PROJ:
-        return a * a * a * a
+        return 1.0
     return a * a
 
 
@@ -695,7 +703,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
         for i in range(r - 1):
             oi = off[i]
             mi = off[i + 1] - oi
-            _level_apply(Ublk, sig, act, oi, mi, _PROJ, fext, tm)
+            _level_apply(Ublk, sig, act, oi, mi, _GAMMA, fext, tm)  # J̄ᵢJ̄ᵢ^# for ΛᵢΛᵢ^#, see above
             for k in range(n):
                 s = 0.0
                 for a in range(mi):

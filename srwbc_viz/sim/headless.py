@@ -4,7 +4,8 @@
 ``joint_names`` (n), ``tau_rate`` (T, ‖dτ/dt‖ of the upper body), ``tau_ext`` (T×n), and per level
 i = 1..r: ``err_i`` (T×mᵢ task error x̃ᵢ), ``act_i`` (activations, descending σ, 0 beyond the rank),
 ``sigma_i``, ``fext_i`` (external force collocated to task i), ``delta_i`` (T, effective threshold δᵢ),
-``enabled_i`` (T).
+``enabled_i`` (T), ``stiffness_i``/``damping_i`` (mᵢ, diagonals of K̄ᵢ, D̄ᵢ at the end of the run), and
+``task_kinds`` (r). ``metrics.json`` adds the scenario's figures and numbers (:mod:`srwbc_viz.analysis`).
 """
 
 from __future__ import annotations
@@ -66,9 +67,11 @@ class Recorder:
         k = self.k
         out = {"t": self.t[:k], "q": self.q[:k], "dq": self.dq[:k], "tau": self.tau[:k], "tau_ext": self.tau_ext[:k],
                "tau_rate": self.tau_rate[:k], "task_names": np.array(ctrl.task_names),
-               "joint_names": np.array(self.engine.robot.joint_names)}
-        for i in range(len(ctrl.tasks)):
+               "task_kinds": np.array(ctrl.kinds), "joint_names": np.array(self.engine.robot.joint_names)}
+        for i, task in enumerate(ctrl.tasks):
             s = slice(ctrl.offsets[i], ctrl.offsets[i + 1])
+            out[f"stiffness_{i + 1}"] = np.diag(task.stiffness).copy()
+            out[f"damping_{i + 1}"] = np.diag(task.damping).copy()
             out[f"err_{i + 1}"] = self.err[:k, s]
             out[f"act_{i + 1}"] = self.act[:k, s]
             out[f"sigma_{i + 1}"] = self.sigma[:k, s]
@@ -129,8 +132,53 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
         "max_tau_rate_upper_body": round(float(log["tau_rate"][1:].max()), 3) if done > 1 else 0.0,
     }
     if out_dir is not None:
+        from srwbc_viz import analysis
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out / "log.npz", **log)
+        reference = None
+        if scenario.counterfactual_without and not engine.diverged:
+            if progress:
+                stream.write(f"counterfactual run without {', '.join(scenario.counterfactual_without)}:\n")
+            reference, _ = run_scenario(scenario.without_wrenches(scenario.counterfactual_without),
+                                        out / "counterfactual", duration=duration, sensing=sensing,
+                                        progress=progress, stream=stream)
+        if done > 1:
+            metrics.update(analysis.report(log, out, scenario.name, reference))
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return log, metrics
+
+
+def _run_job(job: dict) -> dict:
+    """One headless run in a worker process (arguments are plain data)."""
+    import io
+
+    from srwbc_viz.sim.scenario import load_scenario
+
+    scenario = load_scenario(job["scenario"], transition=job.get("transition"), controller=job.get("controller"))
+    _log, metrics = run_scenario(scenario, job.get("out"), duration=job.get("duration"), progress=False,
+                                 stream=io.StringIO())
+    return {**job, "metrics": metrics}
+
+
+def run_many(jobs: list[dict], workers: int = 2, stream=None) -> list[dict]:
+    """Run several headless jobs in a process pool (one process per core), with a progress bar.
+
+    Each job: ``{"scenario", "transition"?, "controller"?: overrides, "out"?, "duration"?}``. Returns
+    the jobs with their ``metrics``, in the order given.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    stream = stream or sys.stderr
+    results: list[dict | None] = [None] * len(jobs)
+    wall0 = time.perf_counter()
+    _progress(0.0, 0.0, stream)
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_run_job, job): k for k, job in enumerate(jobs)}
+        for done, future in enumerate(as_completed(futures), start=1):
+            results[futures[future]] = future.result()
+            _progress(done / len(jobs), time.perf_counter() - wall0, stream)
+    stream.write("\n")
+    return results  # type: ignore[return-value]

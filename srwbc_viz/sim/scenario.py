@@ -1,7 +1,7 @@
 r"""Scenarios: a TOML file with robot, controller (and overrides), initial state, references, events.
 
-References follow the paper (Section V): a joint-space trajectory q_ref(t) — key postures joined by a
-C² cubic spline, plus an optional circle of the platform — is the posture task's reference, and the
+References follow the paper (Section V): a joint-space trajectory q_ref(t) — key postures joined C²
+(quintic segments), plus an optional circle of the platform — is the posture task's reference, and the
 frame tasks' references are its forward kinematics: x_des = f(q_ref), ẋ_des = J q̇_ref,
 ẍ_des = J q̈_ref + J̇ q̇_ref. All task references are therefore compatible.
 
@@ -12,16 +12,19 @@ Format (see ``static_config/scenarios/*.toml``)::
     [task.<name>]   overrides of one [[task]] of the controller file
     [initial]       offset = {joint = value}: q(0) = q_ref(0) + offset (initial joint errors)
     [reference]     start = "home" (or a table of joint values)
-    [[reference.keyframe]]  t = ..., joints = {joint = value}  (absolute; unlisted joints keep
-                            their previous key value)
+    [[reference.keyframe]]  t = ..., joints = {joint = value}  (absolute values; each joint follows
+                            a C² curve through the keys that list it, at rest at its first and last
+                            key; list a joint again to hold it)
     [reference.platform_circle]  radius, period, start, ramp, end
     [[event]]       t = ..., and one of: disable / enable = "task", wrench = {id, link, force,
                     torque, point} (with optional until = t_end), clear_wrench = "id",
                     threshold = {task, max_reflected_inertia}, transition = "hard"
+    [analysis]      counterfactual_without = ["wrench id", ...]: also run without these wrenches
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -107,61 +110,86 @@ class PlatformCircle:
         return pos, vel, acc
 
 
+class _Spline:
+    """C² interpolation through (times, values): quintic Hermite segments with Catmull-Rom velocities
+    and three-point accelerations at interior keys, zero velocity and acceleration at the first and
+    last key, held outside — so starting and stopping are C² as well."""
+
+    def __init__(self, times, values):
+        self.times = np.asarray(times, dtype=float)
+        y = np.atleast_2d(np.asarray(values, dtype=float))
+        self.values = y
+        K = len(self.times)
+        if K < 2:
+            return
+        h = np.diff(self.times)
+        v = np.zeros_like(y)
+        a = np.zeros_like(y)
+        for k in range(1, K - 1):
+            v[k] = (y[k + 1] - y[k - 1]) / (h[k - 1] + h[k])
+            a[k] = 2 * ((y[k + 1] - y[k]) / h[k] - (y[k] - y[k - 1]) / h[k - 1]) / (h[k - 1] + h[k])
+        dy = y[1:] - y[:-1]
+        v0, v1, a0, a1 = v[:-1] * h[:, None], v[1:] * h[:, None], a[:-1] * h[:, None] ** 2, a[1:] * h[:, None] ** 2
+        # per segment, in s = (t − tₖ)/hₖ: q = Σ cᵢ sⁱ
+        self._c = np.stack([y[:-1], v0, a0 / 2, 10 * dy - 6 * v0 - 4 * v1 - (3 * a0 - a1) / 2,
+                            -15 * dy + 8 * v0 + 7 * v1 + (3 * a0 - 2 * a1) / 2,
+                            6 * dy - 3 * (v0 + v1) - (a0 - a1) / 2])
+        self._h = h
+
+    def __call__(self, t: float):
+        m = self.values.shape[1]
+        if len(self.times) < 2 or t <= self.times[0]:
+            return self.values[0].copy(), np.zeros(m), np.zeros(m)
+        if t >= self.times[-1]:
+            return self.values[-1].copy(), np.zeros(m), np.zeros(m)
+        k = int(np.searchsorted(self.times, t, side="right") - 1)
+        h = self._h[k]
+        x = (t - self.times[k]) / h
+        c = self._c[:, k]
+        q = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))))
+        dq = (c[1] + x * (2 * c[2] + x * (3 * c[3] + x * (4 * c[4] + x * 5 * c[5])))) / h
+        ddq = (2 * c[2] + x * (6 * c[3] + x * (12 * c[4] + x * 20 * c[5]))) / (h * h)
+        return q, dq, ddq
+
+
 class JointTrajectory:
-    r"""q_ref(t): C² cubic spline through key postures (zero velocity at first and last key), held
-    before the first and after the last key, plus the platform circle on (x, y).
+    r"""q_ref(t): each joint a C² curve through its own key values (zero velocity and acceleration at
+    its first and last key, held before and after), plus the platform circle on (x, y).
 
     Args:
-        times: Key times (K,), strictly increasing.
-        postures: Key postures (K, n).
+        start: q_ref(0) (n,).
+        keys: Per joint index, a list of (t, value) keys after the start (t > 0, increasing).
         circle: Optional platform circle; ``platform_xy`` the indices of platform x and y in q.
     """
 
-    def __init__(self, times, postures, circle: PlatformCircle | None = None,
-                 platform_xy: tuple[int, int] | None = None):
-        self.times = np.asarray(times, dtype=float)
-        self.postures = np.atleast_2d(np.asarray(postures, dtype=float))
+    def __init__(self, start, keys: dict[int, list[tuple[float, float]]] | None = None,
+                 circle: PlatformCircle | None = None, platform_xy: tuple[int, int] | None = None):
+        self.start = np.asarray(start, dtype=float)
         self.circle = circle
         self.platform_xy = platform_xy
-        K = len(self.times)
-        if K >= 2:
-            h = np.diff(self.times)
-            # clamped cubic spline: second derivatives c solve a tridiagonal system (per joint, vectorized)
-            A = np.zeros((K, K))
-            rhs = np.zeros_like(self.postures)
-            dy = np.diff(self.postures, axis=0) / h[:, None]
-            A[0, 0], A[0, 1] = 2 * h[0], h[0]
-            rhs[0] = 6 * dy[0]
-            A[-1, -1], A[-1, -2] = 2 * h[-1], h[-1]
-            rhs[-1] = -6 * dy[-1]
-            for k in range(1, K - 1):
-                A[k, k - 1], A[k, k], A[k, k + 1] = h[k - 1], 2 * (h[k - 1] + h[k]), h[k]
-                rhs[k] = 6 * (dy[k] - dy[k - 1])
-            self._c = np.linalg.solve(A, rhs)
-            self._h = h
+        keys = keys or {}
+        groups: dict[tuple[float, ...], list[int]] = {}
+        for j in range(len(self.start)):
+            times = tuple(t for t, _ in keys.get(j, []))
+            groups.setdefault(times, []).append(j)
+        self._splines = []  # (joint indices, spline) per group of joints sharing key times
+        for times, joints in groups.items():
+            values = [self.start[joints]] + [np.array([dict(keys[j])[t] for j in joints]) for t in times]
+            self._splines.append((np.array(joints), _Spline((0.0, *times), values)))
+        self.end = max((t for ks in keys.values() for t, _ in ks), default=0.0)
 
     def static(self, t: float) -> bool:
         """Whether q_ref is constant from t on (after the last key and the end of the circle)."""
-        if len(self.times) >= 2 and t < self.times[-1]:
+        if t < self.end:
             return False
         return self.circle is None or t >= max(self.circle.end, self.circle.start + 2 * self.circle.ramp)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_ref, q̇_ref, q̈_ref) at t."""
-        n = self.postures.shape[1]
-        if len(self.times) < 2 or t <= self.times[0]:
-            q, dq, ddq = self.postures[0].copy(), np.zeros(n), np.zeros(n)
-        elif t >= self.times[-1]:
-            q, dq, ddq = self.postures[-1].copy(), np.zeros(n), np.zeros(n)
-        else:
-            k = int(np.searchsorted(self.times, t, side="right") - 1)
-            h = self._h[k]
-            a, b = self.times[k + 1] - t, t - self.times[k]
-            c0, c1 = self._c[k], self._c[k + 1]
-            y0, y1 = self.postures[k], self.postures[k + 1]
-            q = (c0 * a**3 + c1 * b**3) / (6 * h) + (y0 / h - c0 * h / 6) * a + (y1 / h - c1 * h / 6) * b
-            dq = (-c0 * a**2 + c1 * b**2) / (2 * h) - (y0 / h - c0 * h / 6) + (y1 / h - c1 * h / 6)
-            ddq = (c0 * a + c1 * b) / h
+        n = len(self.start)
+        q, dq, ddq = np.empty(n), np.empty(n), np.empty(n)
+        for joints, spline in self._splines:
+            q[joints], dq[joints], ddq[joints] = spline(t)
         if self.circle is not None and self.platform_xy is not None:
             pos, vel, acc = self.circle.offset(t)
             ix = list(self.platform_xy)
@@ -193,6 +221,9 @@ class Scenario:
         circle: Optional platform circle.
         offset: Initial joint errors: q(0) = q_ref(0) + offset.
         events: Timed commands, sorted by time.
+        counterfactual_without: Wrench ids of a counterfactual run ([analysis] in the file): the
+            headless run also simulates the scenario without them, so the analysis can tell their
+            effect apart from everything else that moves.
     """
 
     source: Path
@@ -206,6 +237,15 @@ class Scenario:
     circle: PlatformCircle | None
     offset: Mapping[str, float]
     events: tuple[TimedCommand, ...]
+    counterfactual_without: tuple[str, ...] = ()
+
+    def without_wrenches(self, ids) -> Scenario:
+        """The same scenario without the wrench events of ``ids`` (a counterfactual run isolates
+        what those wrenches did)."""
+        ids = set(ids)
+        keep = tuple(e for e in self.events
+                     if not (isinstance(e.command, ApplyWrench | ClearWrench) and e.command.id in ids))
+        return dataclasses.replace(self, events=keep, counterfactual_without=())
 
     def trajectory(self, joint_names: tuple[str, ...], q_home: np.ndarray) -> JointTrajectory:
         """The joint-space reference (joints in the given order)."""
@@ -213,20 +253,14 @@ class Scenario:
         q0 = q_home.copy()
         for j, v in self.start.items():
             q0[index[j]] = v
-        times, postures = [0.0], [q0]
+        keys: dict[int, list[tuple[float, float]]] = {}
         for t, values in self.keyframes:
-            q = postures[-1].copy()
             for j, v in values.items():
-                q[index[j]] = v
-            if t == times[-1]:
-                postures[-1] = q
-            else:
-                times.append(t)
-                postures.append(q)
+                keys.setdefault(index[j], []).append((t, v))
         xy = None
         if self.circle is not None:
             xy = (index[self.robot.platform_joints[0]], index[self.robot.platform_joints[1]])
-        return JointTrajectory(times, postures, self.circle, xy)
+        return JointTrajectory(q0, keys, self.circle, xy)
 
     def initial_offset(self, joint_names: tuple[str, ...]) -> np.ndarray:
         return np.array([self.offset.get(j, 0.0) for j in joint_names])
@@ -248,11 +282,13 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
     return candidate
 
 
-def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Scenario:
+def load_scenario(name_or_path: str | Path, transition: str | None = None,
+                  controller: dict | None = None) -> Scenario:
     """Load and validate a scenario (a name in static_config/scenarios or a path).
 
     Args:
         transition: Override of the controller's transition mode ("smooth", "hard", "dls").
+        controller: Further overrides of [controller] keys (e.g. ``{"activation_width_ratio": 0.3}``).
     """
     path = resolve_scenario(name_or_path)
     top = Table(read_toml(path), path, "")
@@ -266,7 +302,8 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Sc
     robot = load_robot(robot_path)
     joints = robot.urdf_info.joints
 
-    overrides = {"controller": dict(top.raw("controller", {})), "task": dict(top.raw("task", {}))}
+    overrides = {"controller": {**dict(top.raw("controller", {})), **(controller or {})},
+                 "task": dict(top.raw("task", {}))}
     if transition is not None:
         if transition not in TRANSITIONS:
             raise ConfigError(path, "transition (command line)", f"{transition!r} is not one of {', '.join(TRANSITIONS)}")
@@ -299,14 +336,16 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Sc
     raw_keys = ref.raw("keyframe", [])
     if not isinstance(raw_keys, list):
         raise ref.error("keyframe", "expected an array of [[reference.keyframe]] tables")
-    last_t = 0.0
+    last_t: dict[str, float] = {}
     for k, raw in enumerate(raw_keys, 1):
         kt = Table(raw, path, f"reference.keyframe[{k}]")
-        t = kt.number("t", check=non_negative, allowed="≥ 0 [s], increasing")
-        if t < last_t or (k > 1 and t == last_t):
-            raise kt.error("t", f"{t:g} must be later than the previous key ({last_t:g} s)")
-        last_t = t
-        keyframes.append((t, joint_table(kt.table("joints"))))
+        t = kt.number("t", check=positive, allowed="> 0 [s], increasing for each joint")
+        values = joint_table(kt.table("joints"))
+        for j in values:
+            if t <= last_t.get(j, 0.0):
+                raise kt.error("t", f"{t:g} s must be later than the previous key of {j} ({last_t[j]:g} s)")
+            last_t[j] = t
+        keyframes.append((t, values))
         kt.finish()
     circle = None
     if ref.has("platform_circle"):
@@ -322,6 +361,12 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Sc
         c.finish()
     ref.finish()
 
+    analysis = top.table("analysis", {})
+    counterfactual = analysis.raw("counterfactual_without", [])
+    if not isinstance(counterfactual, list) or not all(isinstance(x, str) for x in counterfactual):
+        raise analysis.error("counterfactual_without", "expected an array of wrench ids")
+    analysis.finish()
+
     events: list[TimedCommand] = []
     raw_events = top.raw("event", [])
     if not isinstance(raw_events, list):
@@ -330,8 +375,13 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None) -> Sc
         events += _event(Table(raw, path, f"event[{k}]"), task_names, robot)
     top.finish()
     events.sort(key=lambda e: e.t)
+    wrench_ids = {e.command.id for e in events if isinstance(e.command, ApplyWrench)}
+    for wid in counterfactual:
+        if wid not in wrench_ids:
+            raise analysis.error("counterfactual_without", f"{wid!r} is not a wrench of this scenario; "
+                                 f"wrenches: {', '.join(sorted(wrench_ids)) or 'none'}")
     return Scenario(path, name, description, duration, robot, controller, start, tuple(keyframes), circle,
-                    offset, tuple(events))
+                    offset, tuple(events), tuple(counterfactual))
 
 
 _ACTIONS = ("disable", "enable", "wrench", "clear_wrench", "threshold", "transition")
