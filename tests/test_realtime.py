@@ -108,12 +108,26 @@ def test_divergence_pauses_with_a_message_and_reset_recovers(sim):
     assert frame["message"] == b"" and np.abs(frame["err"]).max() < 1e-3
 
 
+def test_reset_while_running_restarts_time_and_telemetry(sim):
+    """A reset of a running simulation: time starts again from 0, telemetry keeps coming, and the
+    jump back in time is not counted as a lag event."""
+    wait_for(sim, lambda f: f["status"] == STATUS_RUNNING and f["t"] > 1.0)
+    lag_before = int(sim.latest()["lag_events"])
+    sim.request(C.Reset())
+    frame = wait_for(sim, lambda f: f["t"] < 0.5, timeout=5.0)
+    later = wait_for(sim, lambda f: f["t"] > frame["t"] + 0.3, timeout=5.0)
+    assert later["lag_events"] == lag_before
+
+
 def test_load_scenario_replaces_the_telemetry(sim):
     generation = sim.info["generation"]
+    wait_for(sim, lambda f: f["t"] > 1.0)
     assert sim.request(C.LoadScenario("free"))[0]
-    sim.poll(timeout=1.0)
+    # the new block is announced before the ack, so it is already in place here
     assert sim.info["generation"] == generation + 1
-    wait_for(sim, lambda f: f["t"] > 0.1)
+    frame = wait_for(sim, lambda f: True, timeout=5.0)
+    assert frame["t"] < 0.5  # the new scenario starts from 0 and publishes at once
+    wait_for(sim, lambda f: f["t"] > frame["t"] + 0.2)
     ok, reason = sim.request(C.LoadScenario("no_such_scenario"))
     assert not ok and "no scenario" in reason
 

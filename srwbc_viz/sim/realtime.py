@@ -259,6 +259,7 @@ class _Loop:
         self.tick_times: deque[float] = deque(maxlen=TIMING_WINDOW)
         self.rtf_window: deque[tuple[float, float]] = deque(maxlen=200)
         self.quit = False
+        self.restarted = False
         self.priority = "normal"
         self.reset_stats()
 
@@ -319,7 +320,8 @@ class _Loop:
             elif isinstance(cmd, C.SetSpeed):
                 f = float(cmd.factor)
                 if not C.SPEED_RANGE[0] <= f <= C.SPEED_RANGE[1]:
-                    raise C.CommandError(f"speed must be in [{C.SPEED_RANGE[0]}, {C.SPEED_RANGE[1]}], got {cmd.factor!r}")
+                    lo, hi = C.SPEED_RANGE
+                    raise C.CommandError(f"speed must be in [{lo}, {hi}], got {cmd.factor!r}")
                 self.speed = f
             elif isinstance(cmd, C.LoadScenario):
                 try:
@@ -330,11 +332,13 @@ class _Loop:
                 self.engine = engine
                 self.scenario_name = cmd.scenario
                 self.message = ""
+                self.restarted = True
                 self._new_telemetry()
             elif isinstance(cmd, C.Command):
                 self.engine.apply(cmd)
                 if isinstance(cmd, C.Reset):
                     self.message = ""
+                    self.restarted = True
             else:
                 raise C.CommandError(f"not a command: {cmd!r}")
             self.replies.put(("ack", repr(cmd), True, ""))
@@ -367,6 +371,11 @@ class _Loop:
                 except queue.Empty:
                     break
             engine = self.engine
+            if self.restarted:  # reset or new scenario: simulated time jumped back to 0
+                self.restarted = False
+                wall0, sim0 = time.perf_counter(), engine.t
+                next_publish = engine.t
+                self.rtf_window.clear()
             stepping = (not self.paused or self.pending_steps > 0) and not engine.diverged
             if not stepping:
                 status = STATUS_DIVERGED if engine.diverged else STATUS_PAUSED
@@ -386,7 +395,7 @@ class _Loop:
             if engine.diverged:
                 self.message = f"paused: {engine.diverged}"
                 self.paused = True
-            if engine.t >= next_publish or engine.diverged or self.pending_steps == 0 and self.paused:
+            if engine.t >= next_publish or engine.diverged or (self.pending_steps == 0 and self.paused):
                 self.publish(STATUS_DIVERGED if engine.diverged else STATUS_RUNNING)
                 next_publish = engine.t + TELEMETRY_PERIOD
             t_end = time.perf_counter()
