@@ -45,6 +45,20 @@ def _time(fn: Callable[[], object], repeat: int) -> list[float]:
     return out
 
 
+def machine_speed(robot: RobotModel) -> dict:
+    """How fast this (shared, noisy) machine is right now, to read the other figures against:
+    an empty Python loop and Pinocchio's CRBA of the default robot."""
+    import pinocchio as pin
+
+    def loop():
+        for _ in range(100_000):
+            pass
+
+    data = robot.pin_model.createData()
+    return {"python_loop_100k_ms": round(float(np.median(_time(loop, 30))) * 1e3, 2),
+            "pinocchio_crba_us": stats(_time(lambda: pin.crba(robot.pin_model, data, robot.q_home), 2000))["median"]}
+
+
 def bench_controller(steps: int = 3000) -> dict:
     """Time whole ``Controller.step`` calls of the default robot and hierarchy along a moving
     trajectory, plus the parts: Pinocchio terms, per-level decomposition, μ, B, control law."""
@@ -56,7 +70,7 @@ def bench_controller(steps: int = 3000) -> dict:
     for t, q, dq in traj[:50]:  # compile / warm caches
         ctrl.step(q, dq, t)
 
-    result: dict = {"n": robot.n, "levels": len(ctrl.tasks), "steps": steps}
+    result: dict = {"n": robot.n, "levels": len(ctrl.tasks), "steps": steps, "machine": machine_speed(robot)}
     for mode in ("smooth", "hard", "dls"):
         ctrl.set_transition(mode)
         ctrl.reset()
@@ -79,15 +93,16 @@ def bench_controller(steps: int = 3000) -> dict:
     level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
     y = np.random.default_rng(0).standard_normal(ctrl.msum)
     z = np.zeros(ctrl.msum)
-    for k, (t, q, dq) in enumerate(traj):
+    for k, (_t, q, dq) in enumerate(traj):
         parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
         t0 = time.perf_counter()
         ctrl._fill(dyn, ctrl._J, ctrl._Jdot)
-        for i, task in enumerate(ctrl.tasks):
-            task.error(dyn, q, ctrl._views[i][2])
+        kernel.task_errors(ctrl._kind, ctrl._slot, ctrl.offsets, dyn.R, dyn.p, q, ctrl._qidx, ctrl._ref_vec,
+                           ctrl._ref_rot, ctrl._xerr)
         parts["tasks"].append(time.perf_counter() - t0)
         args = (dyn.M, ctrl._J, ctrl.offsets, ctrl._delta, ctrl._width, ctrl._mode, ctrl._L, ctrl._Linv,
-                ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm)
+                ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm,
+                ctrl._identity)
         parts["decomposition"] += _time(lambda args=args: kernel.decompose(*args), 1)
         if k % 10 == 0:  # levels 1..i only: the increments are the per-level costs
             for i in range(len(ctrl.tasks) + 1):
@@ -95,7 +110,7 @@ def bench_controller(steps: int = 3000) -> dict:
                 J = ctrl._J[: max(off[-1], 1)]
                 sub = (dyn.M, J, off) + args[3:]
                 level_samples[i] += _time(lambda sub=sub: kernel.decompose(*sub), 1)
-        parts["mu_derivative"] += _time(lambda t=t: kernel.differentiate_jsharp(
+        parts["mu_derivative"] += _time(lambda k=k: kernel.differentiate_jsharp(
             ctrl._Jsh, ctrl._Jsh_prev, ctrl._Jsh_dot, 1e-3, ctrl.params.mu_rate_limit, k > 0), 1)
         parts["B_apply"] += _time(lambda: kernel.apply_B(ctrl._J, ctrl._Jsh, ctrl.offsets, y, z), 1)
         law = (dyn.M, dyn.C, dyn.g, ctrl._J, ctrl._Jdot, ctrl.offsets, ctrl._L, ctrl._V, ctrl._Jsh, ctrl._Jsh_dot,
@@ -115,7 +130,8 @@ def bench_controller(steps: int = 3000) -> dict:
 
 def format_table(result: dict) -> str:
     """Human-readable summary of a bench result."""
-    lines = [f"robot n = {result['n']}, {result['levels']} levels, {result['steps']} steps along a moving trajectory"]
+    lines = [f"robot n = {result['n']}, {result['levels']} levels, {result['steps']} steps along a moving trajectory",
+             f"machine now: {result['machine']}"]
     for key in [k for k in result if k.startswith("controller_step_us")]:
         s = result[key]
         lines.append(f"{key:28s} median {s['median']:8.1f} µs   p99 {s['p99']:8.1f} µs"
@@ -166,6 +182,7 @@ def bench_headless(sim_seconds: float = 5.0) -> float:
     from srwbc_viz.sim.headless import run_scenario
     from srwbc_viz.sim.scenario import load_scenario
 
-    _log, metrics = run_scenario(load_scenario("free"), None, duration=sim_seconds, progress=False, stream=io.StringIO())
+    _log, metrics = run_scenario(load_scenario("free"), None, duration=sim_seconds, progress=False,
+                                 stream=io.StringIO())
     return metrics["speedup"]
 

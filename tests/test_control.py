@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import minv, stretched_configuration
+
 from srwbc_viz.control import (
     Controller,
     ControllerParams,
@@ -506,7 +506,8 @@ def test_log3_matches_pinocchio_including_near_0_and_pi():
             kernel.log3(R, out)
             expected = pin.log3(R)
             if angle > np.pi - 1e-5:  # ±axis·π are the same rotation
-                assert np.allclose(pin.exp3(out), R, atol=1e-6) and np.linalg.norm(out) == pytest.approx(angle, abs=1e-6)
+                assert np.allclose(pin.exp3(out), R, atol=1e-6)
+                assert np.linalg.norm(out) == pytest.approx(angle, abs=1e-6)
             else:
                 assert np.allclose(out, expected, atol=1e-10), (angle, out, expected)
 

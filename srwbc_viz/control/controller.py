@@ -302,7 +302,17 @@ class Controller:
         self._Jdot = np.zeros((msum, n))
         self._J_ref = np.zeros((msum, n))  # at the reference configuration
         self._Jdot_ref = np.zeros((msum, n))
-        self._xerr = np.zeros(msum)
+        # What a step reports lives in one buffer (one copy per step for the diagnostics):
+        # σ, a, x̃, ẋ̃, F (Σm each), δ, h (r each), τ (n).
+        sizes = {"sig": msum, "act": msum, "xerr": msum, "xdt": msum, "F": msum, "delta": r, "width": r, "tau": n}
+        self._out = np.zeros(sum(sizes.values()))
+        self._out_slices = {}
+        start = 0
+        for key, size in sizes.items():
+            self._out_slices[key] = slice(start, start + size)
+            start += size
+        out = {key: self._out[sl] for key, sl in self._out_slices.items()}
+        self._xerr = out["xerr"]
         self._xd_des = np.zeros(msum)
         self._xdd_des = np.zeros(msum)
         self._Kbar = np.zeros((msum, msum))
@@ -334,22 +344,24 @@ class Controller:
         self._custom_errors = [i for i, t in enumerate(self.tasks) if t.kernel_kind == kernel.KIND_OTHER]
         self._ff_on = np.array([not t.impedance_only for t in self.tasks])
         self._dyn_on = self._ff_on.copy()
-        self._delta = np.zeros(r)
-        self._width = np.zeros(r)
+        self._delta = out["delta"]
+        self._width = out["width"]
         self._L = np.zeros((n, n))
         self._Linv = np.zeros((n, n))
         self._Jsh = np.zeros((n, msum))
         self._Jsh_prev = np.zeros((n, msum))
         self._Jsh_dot = np.zeros((n, msum))
         self._Ublk = np.zeros((msum, msum))
-        self._sig = np.zeros(msum)
-        self._act = np.zeros(msum)
+        self._sig = out["sig"]
+        self._act = out["act"]
         self._V = np.zeros((n, msum))
         self._rank = np.zeros(r, dtype=np.int64)
         self._Rwarm = np.eye(msum)  # warm start of the per-level SVDs
-        self._tau = np.zeros(n)
-        self._F = np.zeros(msum)
-        self._xdt = np.zeros(msum)
+        self._identity = np.array([isinstance(t, PostureTask) and np.array_equal(t.index, np.arange(n))
+                                   for t in self.tasks])  # levels with Jᵢ = I
+        self._tau = out["tau"]
+        self._F = out["F"]
+        self._xdt = out["xdt"]
         self._enabled = np.array([t.enabled for t in self.tasks])
         self._zeros_m = np.zeros(msum)
         self._zeros_n = np.zeros(n)
@@ -543,7 +555,7 @@ class Controller:
         self._update_thresholds(t)
         kernel.decompose(dyn.M, self._J, self.offsets, self._delta, self._width, self._mode, self._L,
                          self._Linv, self._Jsh, self._Ublk, self._sig, self._act, self._V,
-                         self._rank, self._Rwarm)
+                         self._rank, self._Rwarm, self._identity)
         if self.params.mu_mode == "exact":
             self._Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
         else:
@@ -558,12 +570,12 @@ class Controller:
                            self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
                            self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
                            self.params.null_space_compliance, self._tau, self._F, self._xdt)
+        buf = self._out.copy()
+        sl = self._out_slices
         diag = StepDiagnostics(
-            t, self.task_names, self.kinds, self.offsets,
-            self._enabled.copy(), self._sig.copy(), self._act.copy(),
-            self._rank.copy(), self._delta.copy(), self._width.copy(), self._xerr.copy(),
-            self._xdt.copy(), self._F.copy())
-        return StepResult(self._tau.copy(), diag)
+            t, self.task_names, self.kinds, self.offsets, self._enabled.copy(), buf[sl["sig"]], buf[sl["act"]],
+            self._rank.copy(), buf[sl["delta"]], buf[sl["width"]], buf[sl["xerr"]], buf[sl["xdt"]], buf[sl["F"]])
+        return StepResult(buf[sl["tau"]], diag)
 
     def _stack_fext(self, f_ext) -> np.ndarray:
         if f_ext is None:
@@ -589,7 +601,8 @@ class Controller:
     # ---------------------------------------------------------------------------- introspection
     def decomposition(self) -> Decomposition:
         """The decomposition of the last step (copies)."""
-        return Decomposition(self.offsets, self._J.copy(), self.dyn.M.copy(), self._L.copy(), self._Jsh.copy(), self._Ublk.copy(), self._sig.copy(), self._act.copy(),
+        return Decomposition(self.offsets, self._J.copy(), self.dyn.M.copy(), self._L.copy(), self._Jsh.copy(),
+                             self._Ublk.copy(), self._sig.copy(), self._act.copy(),
                              self._V.copy(), self._rank.copy())
 
     def decompose_at(self, q) -> Decomposition:
@@ -605,7 +618,7 @@ class Controller:
                    rank=np.zeros(r, dtype=np.int64))
         kernel.decompose(aux.M, J, self.offsets, self._delta, self._width, self._mode, out["L"], out["Linv"],
                          out["Jsh"], out["Ublk"], out["sig"], out["act"], out["V"], out["rank"],
-                         np.eye(msum))
+                         np.eye(msum), self._identity)
         return Decomposition(self.offsets, J, aux.M.copy(), out["L"], out["Jsh"], out["Ublk"],
                              out["sig"], out["act"], out["V"], out["rank"])
 

@@ -24,7 +24,7 @@ class RobotDynamics:
       * ``J6[k]``, ``dJ6[k]`` (6, n): Jacobian of frame k and its time derivative, both in the
         LOCAL_WORLD_ALIGNED convention (origin velocity and angular velocity in world axes), so that
         ẍ = J q̈ + J̇ q̇ for the frame's origin position and angular velocity.
-      * ``R[k]`` (3, 3), ``p[k]`` (3,): frame rotation and position in the world (T_world_frame).
+      * ``T[k]`` (4, 4): T_world_frame, with views ``R[k]`` (3, 3) and ``p[k]`` (3,).
 
     Arrays are reused between updates; copy what you keep.
     """
@@ -49,13 +49,21 @@ class RobotDynamics:
             for j in model.supports[model.frames[fid].parentJoint]:
                 if j > 0:
                     self.support[f, model.joints[j].idx_v] = 1
-        self.M = np.zeros((self.n, self.n))
-        self.C = np.zeros((self.n, self.n))
-        self.g = np.zeros(self.n)
+        # M, C, g are views of Pinocchio's own buffers (updated in place, no copy per step), unless
+        # this Pinocchio fills only the upper triangle of M (versions before 4): then M is a copy,
+        # symmetrized at each update.
+        data = self.data
+        pin.crba(model, data, pin.neutral(model))
+        M0 = data.M
+        self._full_M = bool(np.allclose(M0, M0.T))
+        self.M = data.M if self._full_M else np.zeros((self.n, self.n))
+        self.C = data.C
+        self.g = data.g
         self.J6 = np.zeros((nf, 6, self.n))
         self.dJ6 = np.zeros((nf, 6, self.n))
-        self.R = np.zeros((nf, 3, 3))
-        self.p = np.zeros((nf, 3))
+        self.T = np.zeros((nf, 4, 4))  # T_world_frame; R and p are views into it
+        self.R = self.T[:, :3, :3]
+        self.p = self.T[:, :3, 3]
         self._zeros = np.zeros(self.n)
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
@@ -63,9 +71,14 @@ class RobotDynamics:
         model, data = self.model, self.data
         pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         self._frames(True, dq)
-        self.M[:] = pin.crba(model, data, q)
-        self.C[:] = pin.computeCoriolisMatrix(model, data, q, dq)
-        self.g[:] = pin.computeGeneralizedGravity(model, data, q)
+        self._crba(q)
+        pin.computeCoriolisMatrix(model, data, q, dq)
+        pin.computeGeneralizedGravity(model, data, q)
+
+    def _crba(self, q: np.ndarray) -> None:
+        M = pin.crba(self.model, self.data, q)
+        if not self._full_M:
+            self.M[:] = np.triu(M) + np.triu(M, 1).T
 
     def update_kinematics(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Only frame poses, Jacobians and their time derivatives at (q, q̇) (no M, C, g)."""
@@ -77,14 +90,11 @@ class RobotDynamics:
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         self._frames(False)
-        self.M[:] = pin.crba(model, data, q)
+        self._crba(q)
 
     def _frames(self, with_dot: bool, dq: np.ndarray | None = None) -> None:
         model, data = self.model, self.data
-        pin.updateFramePlacements(model, data)
-        for k, fid in enumerate(self.frame_ids):
-            placement = data.oMf[fid]
-            self.R[k] = placement.rotation
-            self.p[k] = placement.translation
+        for k, fid in enumerate(self.frame_ids):  # only the task frames, one copy each
+            self.T[k] = pin.updateFramePlacement(model, data, fid).homogeneous
         kernel.frame_jacobians(data.J, data.dJ if with_dot else data.J, self._zeros if dq is None else dq, self.p,
                                self.support, self.J6, self.dJ6, with_dot)

@@ -40,12 +40,12 @@ import numpy as np
 
 __all__ = [
     "DLS",
+    "HARD",
     "KIND_OTHER",
     "KIND_PLATFORM",
     "KIND_POSTURE",
     "KIND_ROTATION",
     "KIND_TRANSLATION",
-    "HARD",
     "SMOOTH",
     "activation",
     "apply_B",
@@ -384,7 +384,7 @@ def _range_basis(P: np.ndarray, QT: np.ndarray) -> int:
 
 
 @_jit
-def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, rank, Rwarm):
+def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, rank, Rwarm, identity):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
     Args:
@@ -397,6 +397,8 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
         Rwarm: (Σm, Σm) block-diagonal orthogonal matrices, in: the left singular vectors of the
             previous call (a warm start: the rotations left to do are small), out: this call's.
             Only affects speed; identity blocks are a valid cold start.
+        identity: (r,) per level, whether Jᵢ = I (a posture task over all joints in order). Only
+            affects speed: with Pᵢ₋₁ an exact projector, such a level's J̄ᵢ^# = Uᵢ A Uᵢᵀ (below).
     """
     n = M.shape[0]
     r = off.shape[0] - 1
@@ -415,6 +417,7 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
             for c in range(k, n):
                 Jh0[a, c] += jak * LinvT[k, c]
     P = np.eye(n)
+    projector = True
     Ublk[:, :] = 0.0
     V[:, :] = 0.0
     sig[:] = 0.0
@@ -434,12 +437,17 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
         if d < m:
             # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
             # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
-            for c in range(d):
-                for k in range(n):
-                    acc = 0.0
-                    for l in range(n):
-                        acc += QT[c, l] * P[k, l]
-                    S[c, k] = acc
+            if projector:  # Qᵀ Pᵢ₋₁ = Qᵀ
+                for c in range(d):
+                    for k in range(n):
+                        S[c, k] = QT[c, k]
+            else:
+                for c in range(d):
+                    for k in range(n):
+                        acc = 0.0
+                        for l in range(n):
+                            acc += QT[c, l] * P[k, l]
+                        S[c, k] = acc
             for c in range(d):
                 for a in range(m):
                     acc = 0.0
@@ -502,26 +510,39 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
             if act[o + j] > 0.0:
                 live[na] = j
                 na += 1
-        for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
-            for k in range(n):
-                acc = 0.0
-                for t in range(na):
-                    j = live[t]
-                    acc += Ublk[o + a, o + j] * (act[o + j] / sig[o + j]) * V[k, o + j]
-                S[a, k] = acc
-        for rr in range(n):
-            for a in range(m):
-                acc = 0.0
-                for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] Y[k, a]
-                    acc += LinvT[rr, k] * S[a, k]
-                Jsh[rr, o + a] = acc
+        if identity[i] and projector and d < m:
+            # Jᵢ = I and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Uᵢ Σᵢ and
+            # J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ = Uᵢ A Uᵢᵀ
+            for rr in range(m):
+                for a in range(m):
+                    acc = 0.0
+                    for t in range(na):
+                        j = live[t]
+                        acc += Ublk[o + rr, o + j] * act[o + j] * Ublk[o + a, o + j]
+                    Jsh[rr, o + a] = acc
+        else:
+            for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
+                for k in range(n):
+                    acc = 0.0
+                    for t in range(na):
+                        j = live[t]
+                        acc += Ublk[o + a, o + j] * (act[o + j] / sig[o + j]) * V[k, o + j]
+                    S[a, k] = acc
+            for rr in range(n):
+                for a in range(m):
+                    acc = 0.0
+                    for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] Y[k, a]
+                        acc += LinvT[rr, k] * S[a, k]
+                    Jsh[rr, o + a] = acc
         if i == r - 1:
             break  # the last Nᵣ is not needed
-        # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ
+        # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (an orthogonal projector while every activation is 0 or 1)
         for j in range(p):
             aj = act[o + j]
             if aj == 0.0:
                 continue
+            if aj < 1.0:
+                projector = False
             for k in range(n):
                 vk = aj * V[k, o + j]
                 for c in range(n):
