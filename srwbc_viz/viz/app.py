@@ -37,6 +37,7 @@ PUSH_DAMPING = 30.0     # [N s/m]
 FORCE_RANGE = 200.0     # [N] wrench sliders
 TORQUE_RANGE = 50.0     # [N m]
 TRANSITIONS = ("smooth", "hard", "dls")
+EDIT_HOLD = 1.0         # [s] a widget a person just edited is not overwritten by the engine's value
 GIZMO_MODES = ("push: drag to apply a spring force", "move targets", "off")
 _THRESHOLD_RANGE = {"translation": (1.0, 100.0, 0.5), "platform_pose": (1.0, 100.0, 0.5),
                     "rotation": (0.05, 5.0, 0.05), "posture": (0.5, 50.0, 0.5)}
@@ -89,11 +90,11 @@ class App:
             print(f"srwbc-viz: port {port} was taken; serving on port {actual}")
         self.url = f"http://{host}:{actual}"
         self.server.scene.set_up_direction("+z")
-        self.server.initial_camera.position = (2.6, -2.2, 1.9)
-        self.server.initial_camera.look_at = (0.2, 0.0, 0.9)
+        self.server.initial_camera.position = (1.9, -1.7, 1.65)
+        self.server.initial_camera.look_at = (0.25, 0.0, 0.95)
         self.server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
         self.server.scene.add_light_hemisphere("/light/sky")
-        self._lock = threading.Lock()
+        self._edited: dict[int, float] = {}  # id(widget) -> when a person last edited it
         self._message = ""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -135,7 +136,8 @@ class App:
             self.wrench_point = gui.add_dropdown("Interaction point", ("right_tcp",), initial_value="right_tcp")
             self.wrench_sliders = [gui.add_slider(label, min=-FORCE_RANGE, max=FORCE_RANGE, step=1.0, initial_value=0.0)
                                    for label in ("Fx [N]", "Fy [N]", "Fz [N]")]
-            self.wrench_sliders += [gui.add_slider(label, min=-TORQUE_RANGE, max=TORQUE_RANGE, step=0.5, initial_value=0.0)
+            self.wrench_sliders += [gui.add_slider(label, min=-TORQUE_RANGE, max=TORQUE_RANGE, step=0.5,
+                                                   initial_value=0.0)
                                     for label in ("Tx [N m]", "Ty [N m]", "Tz [N m]")]
             self.wrench_clear = gui.add_button("Clear wrench")
             self.clear_all = gui.add_button("Clear all wrenches")
@@ -144,9 +146,11 @@ class App:
             empty = (np.zeros(2), np.zeros(2))
             self.plot_err = gui.add_uplot(empty, ({"label": "t [s]"}, {"label": "-"}), title="Task error norms",
                                           scales={"x": {"time": False}}, aspect=1.6)
-            self.plot_rate = gui.add_uplot(empty, ({"label": "t [s]"}, {"label": "‖dτ/dt‖ [N m/s]", "stroke": "#c0392b"}),
+            rate_series = ({"label": "t [s]"}, {"label": "‖dτ/dt‖ [N m/s]", "stroke": "#c0392b"})
+            self.plot_rate = gui.add_uplot(empty, rate_series,
                                            title="‖dτ/dt‖ upper body", scales={"x": {"time": False}}, aspect=1.6)
-            self.plot_act = gui.add_uplot(empty, ({"label": "t [s]"}, {"label": "-"}), title="Mean activation per level",
+            self.plot_act = gui.add_uplot(empty, ({"label": "t [s]"}, {"label": "-"}),
+                                          title="Mean activation per level",
                                           scales={"x": {"time": False}, "y": {"auto": False, "range": (0.0, 1.05)}},
                                           aspect=1.6)
 
@@ -177,31 +181,22 @@ class App:
             if event.client is None:
                 return
             values = self._slider_wrench.get(self.wrench_point.value, np.zeros(6))
-            with self._lock:
-                self._syncing = True
-                for s, v in zip(self.wrench_sliders, values, strict=True):
-                    s.value = float(v)
-                self._syncing = False
+            for slider, v in zip(self.wrench_sliders, values, strict=True):
+                slider.value = float(v)  # a server-side assignment: the slider callback ignores it
 
         @self.wrench_clear.on_click
         def _(_event) -> None:
             link = self.wrench_point.value
             self._slider_wrench.pop(link, None)
-            with self._lock:
-                self._syncing = True
-                for s in self.wrench_sliders:
-                    s.value = 0.0
-                self._syncing = False
-            self._send(C.ClearWrench(f"sliders:{link}"), quiet=True)
+            for slider in self.wrench_sliders:
+                slider.value = 0.0
+            self._send(C.ClearWrench(f"sliders:{link}"))
 
         @self.clear_all.on_click
         def _(_event) -> None:
             self._slider_wrench.clear()
-            with self._lock:
-                self._syncing = True
-                for s in self.wrench_sliders:
-                    s.value = 0.0
-                self._syncing = False
+            for slider in self.wrench_sliders:
+                slider.value = 0.0
             self._send(C.ClearWrench(None))
 
         @self.push_link.on_update
@@ -212,33 +207,42 @@ class App:
         def _(_client) -> None:
             self._last["panel"] = 0.0  # refresh the status line soon
 
-    _syncing = False
-
     def _scenario_name(self) -> str:
         name = str(self.sim.info.get("scenario", "free"))
         return name if name in list_scenarios() else list_scenarios()[0]
 
     def _on_client(self, handle, make_command) -> None:
-        """Send a command when a *person* changes ``handle`` (not when the app syncs it)."""
+        """Send a command when a *person* changes ``handle`` (not when the app syncs it: those events
+        have no client). Async, so it runs on viser's event loop right after viser stored the
+        person's value — a thread-pool callback could read ``handle.value`` only after
+        :meth:`_update_panels` had reset it to the engine's older value, and drop the edit."""
 
-        def callback(event) -> None:
-            if event.client is None or self._syncing:
+        async def callback(event) -> None:
+            if event.client is None:
                 return
+            self._edited[id(handle)] = time.monotonic()
             self._send(make_command(handle.value))
 
         handle.on_update(callback)
 
-    def _send(self, cmd, quiet: bool = False) -> None:
+    def _sync(self, handle, value) -> None:
+        """Show the engine's value in a widget, unless a person edited it in the last EDIT_HOLD
+        seconds: their command is on its way, and resetting the widget to the engine's older value
+        meanwhile would make it flicker back."""
+        if time.monotonic() - self._edited.get(id(handle), -math.inf) >= EDIT_HOLD:
+            handle.value = value
+
+    def _send(self, cmd) -> None:
         self.sim.send(cmd)
 
     def _on_wrench_slider(self, event) -> None:
-        if event.client is None or self._syncing:
+        if event.client is None:  # set by the app (clear, point switch), not by a person
             return
         link = self.wrench_point.value
         values = np.array([s.value for s in self.wrench_sliders], dtype=float)
         self._slider_wrench[link] = values
         if np.all(values == 0.0):
-            self._send(C.ClearWrench(f"sliders:{link}"), quiet=True)
+            self._send(C.ClearWrench(f"sliders:{link}"))
         else:
             self._send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])))
 
@@ -276,10 +280,7 @@ class App:
                 self.levels.append(self._make_level(i, name, kind))
         self._history.clear()
         self._since = 0
-        with self._lock:
-            self._syncing = True
-            self.scenario.value = self._scenario_name()
-            self._syncing = False
+        self._sync(self.scenario, self._scenario_name())
         self._update_gizmo_visibility()
 
     def _make_level(self, i: int, name: str, kind: str) -> _LevelWidgets:
@@ -293,7 +294,7 @@ class App:
         lo = min(lo, value)
         with folder:
             gui.add_markdown(f"*{kind.replace('_', ' ')}, m = {dim}*")
-            enabled = gui.add_checkbox("enabled", initial_value=bool(frame["enabled"][i]) if frame is not None else True)
+            enabled = gui.add_checkbox("enabled", initial_value=frame is None or bool(frame["enabled"][i]))
             threshold = gui.add_slider(f"max reflected [{_THRESHOLD_UNIT[kind]}]", min=lo, max=hi, step=step,
                                        initial_value=value)
             ratio = float(frame["width_ratio"][i]) if frame is not None else 0.4
@@ -322,7 +323,7 @@ class App:
                 return
             if event.phase == "end":
                 self._dragging.discard(wrench_id)
-                self._send(C.ClearWrench(wrench_id), quiet=True)
+                self._send(C.ClearWrench(wrench_id))
                 return
             self._dragging.add(wrench_id)
             self._send(C.SpringWrench(wrench_id, link, target=tuple(float(x) for x in gizmo.position),
@@ -345,14 +346,14 @@ class App:
                 if self._task_frame(name) != frame:
                     continue
                 if kind == "translation":
-                    self._send(C.SetTarget(name, tuple(float(x) for x in gizmo.position)), quiet=True)
+                    self._send(C.SetTarget(name, tuple(float(x) for x in gizmo.position)))
                 elif kind == "rotation":
-                    self._send(C.SetTarget(name, tuple(float(x) for x in gizmo.wxyz)), quiet=True)
+                    self._send(C.SetTarget(name, tuple(float(x) for x in gizmo.wxyz)))
                 elif kind == "platform_pose":
                     w, x, y, z = gizmo.wxyz
                     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
                     p = gizmo.position
-                    self._send(C.SetTarget(name, (float(p[0]), float(p[1]), yaw)), quiet=True)
+                    self._send(C.SetTarget(name, (float(p[0]), float(p[1]), yaw)))
 
         return gizmo
 
@@ -371,7 +372,7 @@ class App:
     def update(self) -> None:
         """Read the newest telemetry and refresh the scene (and, less often, panels and plots)."""
         acks = self.sim.poll()
-        for text, ok, reason in acks:
+        for _text, ok, reason in acks:
             if not ok:
                 self._message = f"rejected: {reason}"
         if not self.sim.alive:
@@ -429,33 +430,30 @@ class App:
         self.alert.visible = bool(message)
         self.alert_reset.visible = status == STATUS_DIVERGED
         self.messages.content = self._message
-        with self._lock:
-            self._syncing = True
-            self.transition.value = TRANSITIONS[int(frame["transition"])]
-            self.nsc.value = bool(frame["nsc"])
-            self.speed.value = float(round(frame["speed"] / 0.05) * 0.05)
-            off = self._offsets()
-            for i, lw in enumerate(self.levels):
-                s = slice(off[i], off[i + 1])
-                lw.enabled.value = bool(frame["enabled"][i])
-                setting = float(frame["max_refl_setting"][i])
-                if lw.threshold.min <= setting <= lw.threshold.max:
-                    lw.threshold.value = setting
-                lw.width.value = float(round(frame["width_ratio"][i] / 0.05) * 0.05)
-                act = frame["act"][s] * 100.0
-                for k in np.flatnonzero(np.abs(act - lw.last_bars) > 0.5):
-                    lw.bars[k].value = float(act[k])
-                lw.last_bars = act.copy()
-                sigma = frame["sigma"][s]
-                rank = int(frame["rank"][i])
-                refl = frame["refl_max"][i]
-                refl_text = "∞" if refl >= 1e29 else f"{refl:.3g}"
-                lw.info.content = (
-                    f"σ = {' '.join(f'{v:.3g}' for v in sigma[:rank])} · δ = {frame['delta'][i]:.3g} · "
-                    f"rank {rank}/{len(sigma)}  \n"
-                    f"largest reflected {refl_text} vs limit {frame['refl_limit'][i]:.3g} · "
-                    f"‖x̃‖ = {frame['err_norm'][i]:.3g}")
-            self._syncing = False
+        self._sync(self.transition, TRANSITIONS[int(frame["transition"])])
+        self._sync(self.nsc, bool(frame["nsc"]))
+        self._sync(self.speed, float(round(frame["speed"] / 0.05) * 0.05))
+        off = self._offsets()
+        for i, lw in enumerate(self.levels):
+            s = slice(off[i], off[i + 1])
+            self._sync(lw.enabled, bool(frame["enabled"][i]))
+            setting = float(frame["max_refl_setting"][i])
+            if lw.threshold.min <= setting <= lw.threshold.max:
+                self._sync(lw.threshold, setting)
+            self._sync(lw.width, float(round(frame["width_ratio"][i] / 0.05) * 0.05))
+            act = frame["act"][s] * 100.0
+            for k in np.flatnonzero(np.abs(act - lw.last_bars) > 0.5):
+                lw.bars[k].value = float(act[k])
+            lw.last_bars = act.copy()
+            sigma = frame["sigma"][s]
+            rank = int(frame["rank"][i])
+            refl = frame["refl_max"][i]
+            refl_text = "∞" if refl >= 1e29 else f"{refl:.3g}"
+            lw.info.content = (
+                f"σ = {' '.join(f'{v:.3g}' for v in sigma[:rank])} · δ = {frame['delta'][i]:.3g} · "
+                f"rank {rank}/{len(sigma)}  \n"
+                f"largest reflected {refl_text} vs limit {frame['refl_limit'][i]:.3g} · "
+                f"‖x̃‖ = {frame['err_norm'][i]:.3g}")
 
     def _update_plots(self) -> None:
         hist = list(self._history)

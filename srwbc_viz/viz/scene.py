@@ -73,8 +73,8 @@ class RobotScene:
                 batched_scales=np.array([v.scale for v in items]), batched_colors=colors,
                 batched_opacities=opacities if np.any(opacities < 1) else None, lod="off",
                 cast_shadow=False, receive_shadow=False)  # shadows double the cost of software WebGL
-            self._groups.append((handle, [int(link_ids[v.link]) for v in items],
-                                 np.array([v.origin[:3, :3] for v in items]), np.array([v.origin[:3, 3] for v in items])))
+            origins = np.array([v.origin for v in items])
+            self._groups.append((handle, [int(link_ids[v.link]) for v in items], origins[:, :3, :3], origins[:, :3, 3]))
         self._meshes = []
         for k, v in enumerate(v for v in self.visuals if v.shape == "mesh"):
             mesh = v.mesh.copy()
@@ -92,7 +92,7 @@ class RobotScene:
                                                      origin_radius=0.018, origin_color=(255, 120, 200))
                               for f in self.frames]
         self._arrows = server.scene.add_arrows("/wrenches", points=np.zeros((1, 2, 3)), colors=FORCE_COLOR,
-                                               shaft_radius=0.008, head_radius=0.022, head_length=0.05, visible=False)
+                                               shaft_radius=0.012, head_radius=0.03, head_length=0.06, visible=False)
         self._arrow_count = -1
         self._last_key: np.ndarray | None = None
 
