@@ -30,9 +30,9 @@ __all__ = [
     "figure_sweep",
     "load_log",
     "report",
-    "singular_intervals",
     "sim1_metrics",
     "sim2_metrics",
+    "singular_intervals",
 ]
 
 TRANSIENT = 0.5  # [s]
@@ -178,6 +178,7 @@ def sim2_metrics(log, reference=None) -> dict:
         k = log[f"stiffness_{i_lpos}"]
         disp = log[f"err_{i_lpos}"][steady].mean(axis=0)
         axis = int(np.argmax(np.abs(f)))
+        settled = p1 & (t > TRANSIENT)
         out["phase1"] = {
             "window_s": [round(float(t[steady][0]), 3), round(float(t1), 3)],
             "left_tcp_force_N": [round(float(v), 2) for v in f],
@@ -186,8 +187,8 @@ def sim2_metrics(log, reference=None) -> dict:
             "relative_deviation": _round(abs(disp[axis] - f[axis] / k[axis]) / abs(f[axis] / k[axis])),
             "left_tcp_displacement_range_m": [_round(log[f"err_{i_lpos}"][steady][:, axis].min()),
                                               _round(log[f"err_{i_lpos}"][steady][:, axis].max())],
-            "right_tcp_max_deviation_m": _round(np.linalg.norm(log[f"err_{i_rpos}"][p1 & (t > TRANSIENT)], axis=1).max(), 6),
-            "right_tcp_max_rotation_rad": _round(np.linalg.norm(log[f"err_{i_rrot}"][p1 & (t > TRANSIENT)], axis=1).max(), 6),
+            "right_tcp_max_deviation_m": _round(np.linalg.norm(log[f"err_{i_rpos}"][settled], axis=1).max(), 6),
+            "right_tcp_max_rotation_rad": _round(np.linalg.norm(log[f"err_{i_rrot}"][settled], axis=1).max(), 6),
         }
     # Phase 2: force at the right TCP; steady = its last second.
     p2 = _phase(log, i_rpos)

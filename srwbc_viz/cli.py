@@ -26,9 +26,9 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from srwbc_viz.viz.app import App
-
     import signal
+
+    from srwbc_viz.viz.app import App
 
     app = App(host=args.host, port=args.port, scenario=args.scenario, sensing=args.sensing)
     signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)

@@ -24,19 +24,19 @@ from srwbc_viz.errors import ConfigError
 __all__ = [
     "MU_MODES",
     "REPO_ROOT",
-    "Table",
-    "non_negative",
-    "number",
-    "positive",
     "STATIC_CONFIG",
     "TASK_KINDS",
     "TRANSITIONS",
     "ControllerConfig",
     "RobotConfig",
+    "Table",
     "TaskConfig",
     "UrdfInfo",
     "load_controller",
     "load_robot",
+    "non_negative",
+    "number",
+    "positive",
     "read_toml",
     "read_urdf_info",
 ]
@@ -244,7 +244,8 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     platform = top.table("platform", {})
     joints = platform.raw("joints", [])
     if not isinstance(joints, list) or any(j not in info.joints for j in joints) or len(set(joints)) != len(joints):
-        raise platform.error("joints", f"expected distinct movable joints of the URDF; joints: {', '.join(info.joints)}")
+        raise platform.error("joints", "expected distinct movable joints of the URDF; joints: "
+                             + ", ".join(info.joints))
     kv = platform.raw("servo_velocity_gain", [1000.0] * len(joints))
     if isinstance(kv, int | float) and not isinstance(kv, bool):
         kv = [kv] * len(joints)

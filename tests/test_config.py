@@ -83,7 +83,8 @@ def test_controller_config_errors_name_file_key_and_allowed(tmp_path, what, chan
 
 
 ROBOT_CASES = [
-    ("armature pattern", ('"*_arm_5" = 0.15', '"*_elbow" = 0.15'), 'robot.armature.*_elbow', "matches no movable joint"),
+    ("armature pattern", ('"*_arm_5" = 0.15', '"*_elbow" = 0.15'), "robot.armature.*_elbow",
+     "matches no movable joint"),
     ("home joint", ("left_arm_6 = 0.5", "left_wrist = 0.5"), "robot.home.left_wrist", "not a movable joint"),
     ("urdf missing", ('urdf = "../models/justin_like/justin_like.urdf"', 'urdf = "nothing.urdf"'), "robot.urdf",
      "does not exist"),
@@ -99,4 +100,5 @@ def test_robot_config_errors(tmp_path, what, change, key, allowed):
     path = _write(tmp_path, "robot.toml", text) if what == "urdf missing" else _robot_file(tmp_path, text)
     with pytest.raises(ConfigError) as err:
         load_robot(path)
-    assert re.match(rf"{re.escape(str(path))}: {re.escape(key)}: .*{re.escape(allowed)}", str(err.value)), str(err.value)
+    message = str(err.value)
+    assert re.match(rf"{re.escape(str(path))}: {re.escape(key)}: .*{re.escape(allowed)}", message), message

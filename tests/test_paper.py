@@ -102,7 +102,7 @@ def test_sim2_disabled_left_hand_complies_with_the_torque_and_returns(sim2_run):
     """30 Nm about z at the left TCP while task 5 is disabled: through null-space compliance (30) the
     hand turns compliantly — clearly, but bounded — and turns back once the torque is removed. The
     torque's own effect is measured against the counterfactual run without it (the run writes both)."""
-    log, metrics, out = sim2_run
+    _log, metrics, out = sim2_run
     m = metrics["sim2"]["phase2_left_tcp_torque"]
     assert not m["rotation_task_enabled_during_torque"]
     assert (out / "counterfactual" / "log.npz").exists()

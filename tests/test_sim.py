@@ -24,7 +24,7 @@ def free():
 
 
 def run(engine: Engine, seconds: float) -> None:
-    for _ in range(int(round(seconds / engine.dt))):
+    for _ in range(round(seconds / engine.dt)):
         engine.step()
 
 
@@ -110,7 +110,8 @@ def test_bad_commands_are_rejected_with_a_reason_and_never_applied(free, cmd, re
         e.apply(cmd)
     assert reason in str(err.value)
     after = (e.controller._delta, e.controller._Kbar, e.controller._Dbar, e.wrenches, e.targets, e.controller.params)
-    assert all(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(before, after, strict=True))
+    for a, b in zip(before, after, strict=True):
+        assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
 
 
 def test_divergence_pauses_and_reset_recovers(free):
@@ -231,7 +232,7 @@ def test_headless_run_writes_log_and_metrics(tmp_path):
     assert metrics["sim_time_s"] == pytest.approx(0.3) and metrics["diverged"] is False and metrics["wall_time_s"] > 0
     log = np.load(tmp_path / "log.npz")
     assert log["t"].shape == (300,) and log["q"].shape == (300, 20) and log["tau"].shape == (300, 20)
-    assert list(log["task_names"])[0] == "platform"
+    assert log["task_names"][0] == "platform"
     for i, m in enumerate([3, 3, 3, 3, 3, 20], start=1):
         for key in ("err", "act", "sigma", "fext"):
             assert log[f"{key}_{i}"].shape == (300, m)

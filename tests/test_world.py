@@ -9,8 +9,8 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import random_configuration
+
 from srwbc_viz.config import load_robot
 from srwbc_viz.model import RobotModel
 from srwbc_viz.sim.world import World, Wrench

@@ -206,7 +206,8 @@ class Engine:
             elif isinstance(cmd, C.SetThreshold):
                 value = float(cmd.max_reflected_inertia)
                 if not (value > 0 and math.isfinite(value)):
-                    raise C.CommandError(f"max_reflected_inertia must be > 0 [kg or kg m²], got {cmd.max_reflected_inertia!r}")
+                    raise C.CommandError("max_reflected_inertia must be > 0 [kg or kg m²], "
+                                         f"got {cmd.max_reflected_inertia!r}")
                 ctrl.set_max_reflected_inertia(cmd.task, value)
             elif isinstance(cmd, C.SetActivationWidth):
                 ratio = float(cmd.ratio)
@@ -359,7 +360,7 @@ class Engine:
             self.diverged = (f"torque of {self.robot.joint_names[k]} is {tau[k]:.4g}, beyond the limit "
                              f"±{cfg.max_torque:g} at t = {self.t:.3f} s")
         elif dq_max > cfg.max_velocity:
-            q, dqp = self.world.state()
+            _q, dqp = self.world.state()
             k = int(np.argmax(np.abs(dqp)))
             self.diverged = (f"velocity of {self.robot.joint_names[k]} is {dqp[k]:.4g}, beyond the limit "
                              f"±{cfg.max_velocity:g} at t = {self.t:.3f} s")

@@ -83,7 +83,7 @@ class Recorder:
 
 def _progress(fraction: float, wall: float, stream) -> None:
     width = 40
-    filled = int(round(width * fraction))
+    filled = round(width * fraction)
     stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f}%  {wall:6.1f} s")
     stream.flush()
 
@@ -98,7 +98,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
     stream = stream or sys.stderr
     engine = Engine(scenario, sensing=sensing)
     duration = scenario.duration if duration is None else duration
-    steps = int(round(duration / engine.dt))
+    steps = round(duration / engine.dt)
     recorder = Recorder(engine, steps)
     ctrl_us = np.zeros(steps)
     wall0 = time.perf_counter()

@@ -306,7 +306,8 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
                  "task": dict(top.raw("task", {}))}
     if transition is not None:
         if transition not in TRANSITIONS:
-            raise ConfigError(path, "transition (command line)", f"{transition!r} is not one of {', '.join(TRANSITIONS)}")
+            raise ConfigError(path, "transition (command line)",
+                              f"{transition!r} is not one of {', '.join(TRANSITIONS)}")
         overrides["controller"]["transition"] = transition
     controller = load_controller(controller_path, robot, overrides, path)
     task_names = [t.name for t in controller.tasks]

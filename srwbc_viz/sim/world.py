@@ -18,7 +18,7 @@ import numpy as np
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.model import RobotModel
 
-__all__ = ["Wrench", "World"]
+__all__ = ["World", "Wrench"]
 
 TIMESTEP = 1e-3  # [s] the paper's 1 ms
 
