@@ -15,7 +15,7 @@ from srwbc_viz.config import load_controller, load_robot
 from srwbc_viz.control import Controller, kernel
 from srwbc_viz.model import RobotModel
 
-__all__ = ["bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
+__all__ = ["StealMeter", "bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -45,6 +45,33 @@ def _time(fn: Callable[[], object], repeat: int) -> list[float]:
     return out
 
 
+class StealMeter:
+    """Share of the CPU time this VM's busy CPUs wanted that the hypervisor gave to other guests
+    (``steal`` / (non-idle + steal) in /proc/stat) since construction: on a shared VM it is what
+    makes the other figures drift. None where /proc/stat is unavailable."""
+
+    def __init__(self) -> None:
+        self.t0 = self._read()
+
+    @staticmethod
+    def _read() -> tuple[int, int] | None:
+        try:
+            with open("/proc/stat") as f:
+                fields = [int(v) for v in f.readline().split()[1:]]
+        except (OSError, ValueError):
+            return None
+        if len(fields) < 8:
+            return None
+        user, nice, system, _idle, _iowait, irq, softirq, steal = fields[:8]
+        return steal, user + nice + system + irq + softirq + steal
+
+    def percent(self) -> float | None:
+        t1 = self._read()
+        if self.t0 is None or t1 is None or t1[1] <= self.t0[1]:
+            return None
+        return round(100.0 * (t1[0] - self.t0[0]) / (t1[1] - self.t0[1]), 1)
+
+
 def machine_speed(robot: RobotModel) -> dict:
     """How fast this (shared, noisy) machine is right now, to read the other figures against:
     an empty Python loop and Pinocchio's CRBA of the default robot."""
@@ -70,6 +97,7 @@ def bench_controller(steps: int = 3000) -> dict:
     for t, q, dq in traj[:50]:  # compile / warm caches
         ctrl.step(q, dq, t)
 
+    steal = StealMeter()
     result: dict = {"n": robot.n, "levels": len(ctrl.tasks), "steps": steps, "machine": machine_speed(robot)}
     for mode in ("smooth", "hard", "dls"):
         ctrl.set_transition(mode)
@@ -125,6 +153,7 @@ def bench_controller(steps: int = 3000) -> dict:
         "setup (Cholesky, L^-1, J L^-T)": round(medians[0], 2),
         **{name: round(medians[i + 1] - medians[i], 2) for i, name in enumerate(ctrl.task_names)}}
     result["breakdown_us"]["B_apply"] = result["breakdown_us"].pop("B_apply")  # one B·y; the law uses three
+    result["machine"]["cpu_steal_percent"] = steal.percent()
     return result
 
 
@@ -143,7 +172,7 @@ def format_table(result: dict) -> str:
             lines += [f"    {k:32s} {v:8.1f} µs" for k, v in value.items()]
         else:
             lines.append(f"  {key:34s} {value:8.1f} µs")
-    for key in ("loop_realtime", "headless_speedup"):
+    for key in ("loop_realtime", "headless_speedup", "headless_cpu_steal_percent"):
         if key in result:
             lines.append(f"{key}: {result[key]}")
     return "\n".join(lines)
@@ -161,6 +190,7 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
     with SimProcess("free") as sp:
         time.sleep(2.0)  # warm up
         sp.send("reset_stats")
+        steal = StealMeter()
         start = time.perf_counter()
         frames, k = 0, 0
         while (elapsed := time.perf_counter() - start) < seconds:
@@ -171,6 +201,7 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
             frames += len(got)
             time.sleep(1.0 / consumer_hz)
         result = sp.stats()
+        result["cpu_steal_percent"] = steal.percent()
     result["consumer_frames_per_s"] = round(frames / seconds, 1)
     return result
 

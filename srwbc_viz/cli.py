@@ -20,7 +20,9 @@ def _bench(args: argparse.Namespace) -> int:
     if args.loop_seconds > 0:
         result["loop_realtime"] = bench.bench_loop(seconds=args.loop_seconds)
     if args.headless_seconds > 0:
+        steal = bench.StealMeter()
         result["headless_speedup"] = bench.bench_headless(sim_seconds=args.headless_seconds)
+        result["headless_cpu_steal_percent"] = steal.percent()
     print(json.dumps(result, indent=None if args.json else 2) if args.json else bench.format_table(result))
     return 0
 

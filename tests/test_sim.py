@@ -174,6 +174,19 @@ def test_spline_reference_is_c2_and_hits_its_keys():
         assert np.allclose((traj(t + h)[1] - traj(t - h)[1]) / (2 * h), traj(t)[2], atol=1e-4)
 
 
+def test_compiled_trajectory_equals_the_spline_segments():
+    """The packed, compiled per-joint evaluation gives what the per-group quintic segments give."""
+    traj = Engine(load_scenario("sim1")).trajectory
+    for t in np.linspace(-0.5, 14.0, 2001):
+        q, dq, ddq = traj(t)
+        for joints, spline in traj._splines:
+            expect = spline(t)
+            xy = [j for j in joints if traj.platform_xy is None or j not in traj.platform_xy]
+            rows = np.searchsorted(joints, xy)
+            for got, want in zip((q, dq, ddq), expect, strict=True):
+                assert np.allclose(got[xy], want[rows], rtol=0, atol=1e-12)
+
+
 def test_platform_circle_is_smooth_and_round():
     c = PlatformCircle(radius=0.5, period=8.0, start=1.0, ramp=1.5, end=15.0)
     h = 1e-5

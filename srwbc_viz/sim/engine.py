@@ -24,6 +24,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import pinocchio as pin
 
@@ -106,6 +107,33 @@ class StepRecord:
     controller_us: float
 
 
+@nb.njit(cache=True, nogil=True)
+def _step_checks(tau, upper_idx, tau_prev, qvel, qpos):  # pragma: no cover - compiled
+    """‖τ_upper − τ_prev‖ (and τ_prev ← τ_upper), max |τ|, max |q̇|, and whether all are finite."""
+    finite = True
+    rate = 0.0
+    for k in range(upper_idx.shape[0]):
+        x = tau[upper_idx[k]]
+        rate += (x - tau_prev[k]) ** 2
+        tau_prev[k] = x
+    tau_max = 0.0
+    for x in tau:
+        if not math.isfinite(x):
+            finite = False
+        elif abs(x) > tau_max:
+            tau_max = abs(x)
+    dq_max = 0.0
+    for x in qvel:
+        if not math.isfinite(x):
+            finite = False
+        elif abs(x) > dq_max:
+            dq_max = abs(x)
+    for x in qpos:
+        if not math.isfinite(x):
+            finite = False
+    return math.sqrt(rate), tau_max, dq_max, finite
+
+
 class Engine:
     """The simulation of one scenario.
 
@@ -150,7 +178,7 @@ class Engine:
         self.wrenches: dict[str, Wrench] = {}
         self.springs: dict[str, _Spring] = {}
         self.targets: dict[str, np.ndarray] = {}
-        self._ref_cache: np.ndarray | None = None
+        self._refs_static = False
         self.q_adm = q0[self.platform_idx].copy()
         self.v_adm = dq_ref[self.platform_idx].copy()
         self._tau_applied = np.zeros(self.n)
@@ -225,7 +253,7 @@ class Engine:
                 self.targets[cmd.task] = ref.position
             elif isinstance(cmd, C.ClearTarget):
                 self.targets.pop(cmd.task, None)
-                self._ref_cache = None
+                self._refs_static = False
         except C.CommandError:
             raise
         except (SrwbcError, TypeError, ValueError) as exc:
@@ -255,11 +283,10 @@ class Engine:
     # ------------------------------------------------------------------------------------ step
     def _references(self, t: float) -> None:
         """Task references: forward kinematics of q_ref(t), then the commanded targets."""
-        q_ref, dq_ref, ddq_ref = self.trajectory(t)
         ctrl = self.controller
-        if not (self._ref_cache is not None and self.trajectory.static(t) and np.array_equal(q_ref, self._ref_cache)):
-            ctrl.set_references_from_configuration(q_ref, dq_ref, ddq_ref)
-            self._ref_cache = q_ref if self.trajectory.static(t) else None
+        if not self._refs_static:  # once q_ref is constant for good, its references are set once
+            ctrl.set_references_from_configuration(*self.trajectory(t))
+            self._refs_static = self.trajectory.static(t)
         for name, position in self.targets.items():
             ctrl.set_reference(ctrl.index(name), position, validate=False)
 
@@ -338,22 +365,22 @@ class Engine:
             self._tau_applied[self.upper_idx] = tau[self.upper_idx]
             if len(pidx):
                 self._tau_applied[pidx] = self._servo_kv * (v_cmd - self.world.data.qvel[self.world.v_mj[pidx]])
-        upper = tau[self.upper_idx]
-        if self.tau_prev is not None:
-            self.tau_rate = float(np.linalg.norm(upper - self.tau_prev)) / self.dt
-        self.tau_prev = upper
+        first = self.tau_prev is None
+        if first:
+            self.tau_prev = np.zeros(len(self.upper_idx))
+        rate, tau_max, dq_max, finite = _step_checks(tau, self.upper_idx, self.tau_prev, self.world.data.qvel,
+                                                     self.world.data.qpos)
+        if not first:
+            self.tau_rate = rate / self.dt
         points = tuple((wid, self.world.point_world(w.link, w.point), np.asarray(w.force), np.asarray(w.torque))
                        for wid, w in wrenches) if wrenches else ()
         self.last = StepRecord(t, q, dq, tau, diag, f_ext, tau_ext, points, controller_us)
-        self._check(tau)
+        self._check(tau, tau_max, dq_max, finite)
         return self.last
 
-    def _check(self, tau: np.ndarray) -> None:
+    def _check(self, tau: np.ndarray, tau_max: float, dq_max: float, finite: bool) -> None:
         cfg = self.robot.config
-        dq = self.world.data.qvel
-        tau_max = float(np.abs(tau).max())
-        dq_max = float(np.abs(dq).max())
-        if not (math.isfinite(tau_max) and math.isfinite(dq_max) and np.isfinite(self.world.data.qpos).all()):
+        if not finite:
             self.diverged = f"non-finite state or torque at t = {self.t:.3f} s"
         elif tau_max > cfg.max_torque:
             k = int(np.argmax(np.abs(tau)))

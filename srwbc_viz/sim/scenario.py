@@ -30,6 +30,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from srwbc_viz.config import (
@@ -152,6 +153,27 @@ class _Spline:
         return q, dq, ddq
 
 
+@nb.njit(cache=True, nogil=True)
+def _evaluate(t, knots, widths, coeffs, nknots, first, last, q, dq, ddq):  # pragma: no cover - compiled
+    """Each joint's quintic segment at t (the packed form of ``_Spline.__call__``)."""
+    for j in range(q.shape[0]):
+        K = nknots[j]
+        if K < 2 or t <= knots[j, 0] or t >= knots[j, K - 1]:
+            q[j] = first[j] if (K < 2 or t <= knots[j, 0]) else last[j]
+            dq[j] = 0.0
+            ddq[j] = 0.0
+            continue
+        k = 0
+        while knots[j, k + 1] <= t:
+            k += 1
+        h = widths[j, k]
+        x = (t - knots[j, k]) / h
+        c = coeffs[j, k]
+        q[j] = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))))
+        dq[j] = (c[1] + x * (2 * c[2] + x * (3 * c[3] + x * (4 * c[4] + x * 5 * c[5])))) / h
+        ddq[j] = (2 * c[2] + x * (6 * c[3] + x * (12 * c[4] + x * 20 * c[5]))) / (h * h)
+
+
 class JointTrajectory:
     r"""q_ref(t): each joint a C² curve through its own key values (zero velocity and acceleration at
     its first and last key, held before and after), plus the platform circle on (x, y).
@@ -177,6 +199,27 @@ class JointTrajectory:
             values = [self.start[joints]] + [np.array([dict(keys[j])[t] for j in joints]) for t in times]
             self._splines.append((np.array(joints), _Spline((0.0, *times), values)))
         self.end = max((t for ks in keys.values() for t, _ in ks), default=0.0)
+        # The same curves packed per joint for the compiled evaluation (one call per step instead of
+        # a few dozen small NumPy operations per group): knot times padded with +inf, segment
+        # widths and coefficients padded with zeros.
+        n = len(self.start)
+        kmax = max(len(sp.times) for _, sp in self._splines)
+        self._knots = np.full((n, max(kmax, 2)), np.inf)
+        self._widths = np.ones((n, max(kmax - 1, 1)))
+        self._coeffs = np.zeros((n, max(kmax - 1, 1), 6))
+        self._nknots = np.zeros(n, dtype=np.int64)
+        self._first = np.empty(n)
+        self._last = np.empty(n)
+        for joints, sp in self._splines:
+            K = len(sp.times)
+            for col, j in enumerate(joints):
+                self._nknots[j] = K
+                self._knots[j, :K] = sp.times
+                self._first[j] = sp.values[0, col]
+                self._last[j] = sp.values[-1, col]
+                if K >= 2:
+                    self._widths[j, :K - 1] = sp._h
+                    self._coeffs[j, :K - 1] = sp._c[:, :, col].T
 
     def static(self, t: float) -> bool:
         """Whether q_ref is constant from t on (after the last key and the end of the circle)."""
@@ -188,8 +231,8 @@ class JointTrajectory:
         """(q_ref, q̇_ref, q̈_ref) at t."""
         n = len(self.start)
         q, dq, ddq = np.empty(n), np.empty(n), np.empty(n)
-        for joints, spline in self._splines:
-            q[joints], dq[joints], ddq[joints] = spline(t)
+        _evaluate(float(t), self._knots, self._widths, self._coeffs, self._nknots, self._first, self._last,
+                  q, dq, ddq)
         if self.circle is not None and self.platform_xy is not None:
             pos, vel, acc = self.circle.offset(t)
             ix = list(self.platform_xy)
