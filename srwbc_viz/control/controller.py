@@ -177,9 +177,10 @@ class LevelDiagnostics:
     error: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen dataclass costs ~3 µs to build, once per 1 ms step
 class StepDiagnostics:
-    """Everything a GUI, a log or a test reads after a step; arrays are stacked over levels."""
+    """Everything a GUI, a log or a test reads after a step; arrays are stacked over levels (a fresh
+    record each step: read it, don't modify it)."""
 
     t: float
     task_names: tuple[str, ...]
@@ -513,10 +514,8 @@ class Controller:
     def _fill(self, dyn: RobotDynamics, J: np.ndarray, Jdot: np.ndarray | None) -> None:
         """Task Jacobians (and J̇) of the variable tasks into the stacked arrays."""
         if len(self._frame_dst):
-            nf = len(dyn.frame_ids)
-            J[self._frame_dst] = dyn.J6.reshape(nf * 6, self.n)[self._frame_src]
-            if Jdot is not None:
-                Jdot[self._frame_dst] = dyn.dJ6.reshape(nf * 6, self.n)[self._frame_src]
+            kernel.gather_rows(dyn.J6, dyn.dJ6, self._frame_src, self._frame_dst, J, J if Jdot is None else Jdot,
+                               Jdot is not None)
         for i in self._custom:
             s = slice(self.offsets[i], self.offsets[i + 1])
             self.tasks[i].jacobian(dyn, J[s])

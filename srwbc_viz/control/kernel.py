@@ -55,6 +55,7 @@ __all__ = [
     "differentiate_jsharp",
     "forward_dynamics",
     "frame_jacobians",
+    "gather_rows",
     "log3",
     "lower_inverse",
     "svd_rows",
@@ -102,6 +103,20 @@ def activation(sigma: float, delta: float, width: float, mode: int) -> float:
 
 # Task kinds with errors computed in the kernel (tasks.py documents the coordinates).
 KIND_PLATFORM, KIND_TRANSLATION, KIND_ROTATION, KIND_POSTURE, KIND_OTHER = 0, 1, 2, 3, -1
+
+
+@_jit
+def gather_rows(J6, dJ6, src, dst, J, Jdot, with_dot):
+    """J[dst[k]] = J6 rows src[k] (J6 viewed as (6·frames, n)); the same for J̇ if ``with_dot``."""
+    n = J.shape[1]
+    for k in range(src.shape[0]):
+        f = src[k] // 6
+        a = src[k] % 6
+        for c in range(n):
+            J[dst[k], c] = J6[f, a, c]
+        if with_dot:
+            for c in range(n):
+                Jdot[dst[k], c] = dJ6[f, a, c]
 
 
 @_jit

@@ -92,9 +92,10 @@ class _Spring:
     damping: float
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: that costs ~2 µs a step
 class StepRecord:
-    """What one step produced (arrays in Pinocchio order, stacked over levels)."""
+    """What one step produced (arrays in Pinocchio order, stacked over levels); a fresh record each
+    step, read-only by convention."""
 
     t: float
     q: np.ndarray
