@@ -144,3 +144,30 @@ def test_parent_detects_a_dead_loop_process():
             sp.request(C.Pause(), timeout=2.0)
     finally:
         sp.close()
+
+
+def test_telemetry_frame_holds_the_engines_per_level_summaries():
+    """fill_frame's per-level error norms and mean activations are those of the step's diagnostics
+    (checked in a fade, where the activations differ between directions)."""
+    from srwbc_viz.sim.engine import Engine
+    from srwbc_viz.sim.realtime import Telemetry, TelemetryLayout, _frame_names, fill_frame
+    from srwbc_viz.sim.scenario import load_scenario
+
+    engine = Engine(load_scenario("free"))
+    engine.apply(C.ApplyWrench("w", "left_tcp", (0.0, 30.0, 0.0)))
+    engine.apply(C.SetEnabled("left_tcp_position", False))
+    for _ in range(400):
+        engine.step()
+    telemetry = Telemetry(TelemetryLayout.of(engine), create=True)
+    try:
+        rec = telemetry.begin()
+        fill_frame(rec, engine, _frame_names(engine), STATUS_RUNNING, 1.0, {}, "")
+        d = engine.last.diagnostics
+        for i in range(len(d.task_names)):
+            s = slice(d.offsets[i], d.offsets[i + 1])
+            assert rec["err_norm"][i] == pytest.approx(np.linalg.norm(d.error[s]), rel=1e-12, abs=1e-15)
+            assert rec["act_mean"][i] == pytest.approx(d.activation[s].mean(), rel=1e-12, abs=1e-15)
+        i = d.task_names.index("left_tcp_position")
+        assert 0.0 < rec["act_mean"][i] < 1.0 and rec["err_norm"][i] > 1e-3
+    finally:
+        telemetry.close(unlink=True)

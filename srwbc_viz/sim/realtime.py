@@ -38,6 +38,7 @@ TELEMETRY_PERIOD = 0.01    # [s] of simulated (or, when paused, wall) time betwe
 RING_SLOTS = 1024          # frames of history (≈ 10 s at 100 Hz)
 MAX_WRENCHES = 8
 TIMING_WINDOW = 2000       # ticks in the running median/p99
+WINDOW_STATS_PERIOD = 0.25  # [s] wall time between refreshes of that median/p99
 HIST_BIN_US, HIST_BINS = 5.0, 4000  # whole-run tick-time histogram (0–20 ms)
 STATUS_RUNNING, STATUS_PAUSED, STATUS_DIVERGED = 0, 1, 2
 TRANSITION_CODES = {"smooth": 0, "hard": 1, "dls": 2}
@@ -168,7 +169,6 @@ def fill_frame(rec: np.ndarray, engine, frames: list[str], status: int, speed: f
     rec["q"] = q
     rec["dq"] = dq
     rec["tau_rate"] = engine.tau_rate
-    r = len(ctrl.tasks)
     if last is not None:
         d = last.diagnostics
         rec["tau"] = last.tau
@@ -182,14 +182,8 @@ def fill_frame(rec: np.ndarray, engine, frames: list[str], status: int, speed: f
         rec["refl_max"] = np.minimum(d.reflected_inertia_max, 1e30)
         rec["refl_limit"] = d.reflected_inertia_limit
         off = d.offsets
-        norms = np.zeros(r)
-        mean = np.zeros(r)
-        for i in range(r):
-            e = d.error[off[i]:off[i + 1]]
-            norms[i] = np.linalg.norm(e)
-            mean[i] = d.activation[off[i]:off[i + 1]].mean()
-        rec["err_norm"] = norms
-        rec["act_mean"] = mean
+        rec["err_norm"] = np.sqrt(np.add.reduceat(d.error * d.error, off[:-1]))
+        rec["act_mean"] = np.add.reduceat(d.activation, off[:-1]) / np.diff(off)
         rec["ctrl_us"] = last.controller_us
         active = np.zeros(MAX_WRENCHES, dtype="i8")
         for k, (wid, p, f, tq) in enumerate(last.wrenches[:MAX_WRENCHES]):
@@ -257,6 +251,8 @@ class _Loop:
         self.lag_events = 0
         self.late_ticks = 0
         self.tick_times: deque[float] = deque(maxlen=TIMING_WINDOW)
+        self._window_stats = (0.0, 0.0)
+        self._window_due = 0.0
         self.rtf_window: deque[tuple[float, float]] = deque(maxlen=200)
         self.quit = False
         self.restarted = False
@@ -346,13 +342,20 @@ class _Loop:
             self.replies.put(("ack", repr(cmd), False, str(exc)))
 
     def publish(self, status: int) -> None:
-        times = np.fromiter(self.tick_times, dtype=float) if self.tick_times else np.zeros(1)
+        now = time.perf_counter()
+        if now >= self._window_due or not self.tick_times:
+            # median and p99 of the last TIMING_WINDOW ticks: ~0.2 ms of NumPy on a deque, so refreshed
+            # a few times a second rather than on every publishing tick (it would show in tick p99)
+            times = np.fromiter(self.tick_times, dtype=float) if self.tick_times else np.zeros(1)
+            self._window_stats = (float(np.median(times)), float(np.percentile(times, 99)))
+            self._window_due = now + WINDOW_STATS_PERIOD
         rtf = 0.0
         if len(self.rtf_window) >= 2:
             (w0, s0), (w1, s1) = self.rtf_window[0], self.rtf_window[-1]
             rtf = (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
-        timing = {"tick_us": times[-1], "median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
-                  "rtf": rtf, "lag_events": self.lag_events, "late_ticks": self.late_ticks, "ticks": self.ticks}
+        timing = {"tick_us": self.tick_times[-1] if self.tick_times else 0.0, "median": self._window_stats[0],
+                  "p99": self._window_stats[1], "rtf": rtf, "lag_events": self.lag_events,
+                  "late_ticks": self.late_ticks, "ticks": self.ticks}
         rec = self.telemetry.begin()
         fill_frame(rec, self.engine, self.frames, status, self.speed, timing, self.message)
         self.telemetry.commit()
