@@ -31,9 +31,13 @@ from srwbc_viz.sim import commands as C
 __all__ = ["MAX_SYNC_MISALIGN", "SimProcess", "Telemetry", "TelemetryLayout"]
 
 MAX_SYNC_MISALIGN = 0.05   # [s] behind wall time by more than this: re-sync and count a lag event
-SPIN_BEFORE = 1.0          # [s] sleep until this close to the deadline, then busy-wait. Measured here: a
-                           # tick after a sleep runs ~1.5× slower (cold caches in the VM), so the loop
-                           # busy-waits on its core; lower this to give the core back between ticks.
+SPIN_BEFORE = 1.0          # [s] at normal or nice priority: sleep until this close to the deadline, then
+                           # busy-wait. Measured here: a tick after a sleep runs ~1.5× slower (cold caches in
+                           # the VM), so such a loop busy-waits on its core.
+SPIN_BEFORE_FIFO = 3e-4    # [s] the same under SCHED_FIFO. A real-time task that never sleeps exceeds the
+                           # kernel's real-time budget (sched_rt_runtime_us, 95 %) and is throttled for tens
+                           # of ms each second: with a browser connected that made ~20 lag events a minute;
+                           # sleeping between ticks made none (and the wake-up is immediate for FIFO).
 TELEMETRY_PERIOD = 0.01    # [s] of simulated (or, when paused, wall) time between telemetry frames
 RING_SLOTS = 1024          # frames of history (≈ 10 s at 100 Hz)
 MAX_WRENCHES = 8
@@ -362,6 +366,7 @@ class _Loop:
 
     def run(self) -> None:
         dt = self.engine.dt
+        spin = SPIN_BEFORE_FIFO if self.priority.startswith("SCHED_FIFO") else SPIN_BEFORE
         wall0 = time.perf_counter()
         sim0 = self.engine.t
         next_publish = 0.0       # in simulated time while running
@@ -418,16 +423,18 @@ class _Loop:
             if lag > dt:
                 self.late_ticks += 1
             remaining = target - time.perf_counter()
-            if remaining > SPIN_BEFORE:
-                time.sleep(remaining - SPIN_BEFORE)
+            if remaining > spin:
+                time.sleep(remaining - spin)
             while time.perf_counter() < target:
                 pass
 
 
 def _raise_priority() -> str:
-    """Best effort: ask the OS to prefer the loop over the GUI and the browser (needs privileges;
-    without them the loop runs at normal priority). Returns what was obtained."""
-    policy = os.environ.get("SRWBC_LOOP_PRIORITY", "nice")
+    """Best effort: ask the OS to prefer the loop over the GUI and the browser. ``SRWBC_LOOP_PRIORITY``
+    = ``fifo`` (default: SCHED_FIFO 10, else nice -10), ``nice`` (nice -10) or ``normal``. Both need
+    privileges (root or CAP_SYS_NICE); without them the loop runs at normal priority. Returns what was
+    obtained."""
+    policy = os.environ.get("SRWBC_LOOP_PRIORITY", "fifo")
     if policy == "fifo":
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
