@@ -1,0 +1,30 @@
+"""The repository's promises to a newcomer: the README's commands are the ones CI runs."""
+
+from __future__ import annotations
+
+import re
+
+from srwbc_viz.config import REPO_ROOT
+
+README = (REPO_ROOT / "README.md").read_text()
+
+
+def _command(marker: str) -> str:
+    match = re.search(rf"<!-- {marker} -->\s*```(?:bash|sh)?\n(.*?)\n```", README, re.S)
+    assert match, f"README has no command block after <!-- {marker} -->"
+    return match.group(1).strip()
+
+
+def test_ci_runs_the_readme_test_command_verbatim():
+    assert _command("test-command") in (REPO_ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_says_how_to_start_the_app():
+    run = _command("run-command")
+    assert "python app.py" in run and "pip install" in run
+    assert "http://127.0.0.1:8080" in README
+
+
+def test_readme_figures_exist():
+    for path in re.findall(r"\]\((docs/[^)]+\.png)\)", README):
+        assert (REPO_ROOT / path).is_file(), path
