@@ -264,6 +264,12 @@ def _shade(ax, log) -> None:
         ax.axvspan(a, b, color="#e74c3c", alpha=0.25, lw=0)
 
 
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+
+
 def figure_fig2(log, path: Path) -> None:
     """Fig. 2-like: mean activation of the last level; selected torques; ‖dτ/dt‖."""
     plt = _plt()
@@ -288,9 +294,7 @@ def figure_fig2(log, path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_title("Activation of the posture level, torques, torque rate "
                       "(yellow: to task 6, red: back)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _error_labels(log) -> list[str]:
@@ -317,9 +321,7 @@ def figure_fig3(log, path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_title("Task error norms (yellow: task 2 or 4 singular)", fontsize=10)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_fig4(log, path: Path, reference=None) -> None:
@@ -362,9 +364,7 @@ def figure_fig4(log, path: Path, reference=None) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_title("Interaction forces/torques and task errors (red: disabled, green: enabled)", fontsize=10)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_overview(log, path: Path) -> None:
@@ -384,9 +384,7 @@ def figure_overview(log, path: Path) -> None:
     axes[0].legend(fontsize=7, ncol=2)
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_comparison(logs: dict[str, dict], path: Path) -> None:
@@ -415,9 +413,7 @@ def figure_comparison(logs: dict[str, dict], path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[0].set_title("Transition modes: smooth activation (17), hard truncation, damped least squares", fontsize=10)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_sweep(rows: list[dict], path: Path) -> None:
@@ -437,9 +433,7 @@ def figure_sweep(rows: list[dict], path: Path) -> None:
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8, loc="upper center")
     ax.set_title("Smoothness against tracking over the activation width", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def rms_tcp_error(log) -> float:
