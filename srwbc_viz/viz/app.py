@@ -29,6 +29,7 @@ from srwbc_viz.viz.scene import RobotScene, rotmat_to_wxyz
 __all__ = ["App", "check_port_free"]
 
 SCENE_HZ = 30.0
+MIN_GAP = 0.005  # [s] at least this long between two scene updates (see App.run)
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
 PLOT_WINDOW = 10.0  # [s]
@@ -106,6 +107,7 @@ class App:
         self._slider_wrench: dict[str, np.ndarray] = {}
         self._history: deque = deque(maxlen=int(PLOT_WINDOW * 100) + 10)
         self._since = 0
+        self.scene_updates = 0  # frames drawn (the scene update rate, for benchmarks)
         self._last = {"panel": 0.0, "plot": 0.0}
         self._build_controls()
         self._rebuild()
@@ -388,6 +390,7 @@ class App:
         if frame is None:
             return
         now = time.time()
+        self.scene_updates += 1
         with self.server.atomic():
             self.scene.update(frame)
             self._follow_gizmos(frame)
@@ -479,13 +482,21 @@ class App:
     def run(self) -> None:
         """Update until :meth:`stop` (or Ctrl-C)."""
         period = 1.0 / SCENE_HZ
+        due = time.perf_counter()
         while not self._stop.is_set():
-            t0 = time.perf_counter()
             try:
                 self.update()
             except SrwbcError as exc:
                 self._message = str(exc)
-            self._stop.wait(max(0.0, period - (time.perf_counter() - t0)))
+            # Fixed-rate deadlines (the wait's overshoot does not accumulate). viser sends nothing
+            # while any thread is inside server.atomic(), so after an update that overran its slot
+            # the loop still pauses MIN_GAP: the callbacks' messages (a widget reset by "Clear
+            # wrench", say) go out between updates instead of waiting for a quiet moment.
+            due += period
+            now = time.perf_counter()
+            if due < now + MIN_GAP:
+                due = now + MIN_GAP
+            self._stop.wait(due - now)
 
     def start(self) -> App:
         """Run the update loop in a background thread (for tests and notebooks)."""
