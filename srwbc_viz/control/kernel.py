@@ -75,7 +75,7 @@ SMALL_LEVEL = 6
 # reassociation/contraction let the short dot products vectorize; no finite-math assumptions (NaN and
 # inf still propagate, so a diverging state stays visible). NumPy's error model: a division by zero
 # gives inf/NaN (caught by the engine's divergence check) instead of a Python exception, which keeps
-# the checks out of the inner loops (−6 % per step in one bench run).
+# the checks out of the inner loops (5–8 % off a step in alternating bench runs).
 _jit = nb.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "nsz", "arcp"}, error_model="numpy")
 
 # Coefficient kinds of level operators Uᵢ diag(c) Uᵢᵀ.
