@@ -109,30 +109,30 @@ class StepRecord:
 
 
 @nb.njit(cache=True, nogil=True)
+def _abs_max(x):  # pragma: no cover - compiled
+    """max |xₖ| over the finite entries, and whether all entries are finite."""
+    finite = True
+    largest = 0.0
+    for v in x:
+        if not math.isfinite(v):
+            finite = False
+        elif abs(v) > largest:
+            largest = abs(v)
+    return largest, finite
+
+
+@nb.njit(cache=True, nogil=True)
 def _step_checks(tau, upper_idx, tau_prev, qvel, qpos):  # pragma: no cover - compiled
     """‖τ_upper − τ_prev‖ (and τ_prev ← τ_upper), max |τ|, max |q̇|, and whether all are finite."""
-    finite = True
     rate = 0.0
     for k in range(upper_idx.shape[0]):
         x = tau[upper_idx[k]]
         rate += (x - tau_prev[k]) ** 2
         tau_prev[k] = x
-    tau_max = 0.0
-    for x in tau:
-        if not math.isfinite(x):
-            finite = False
-        elif abs(x) > tau_max:
-            tau_max = abs(x)
-    dq_max = 0.0
-    for x in qvel:
-        if not math.isfinite(x):
-            finite = False
-        elif abs(x) > dq_max:
-            dq_max = abs(x)
-    for x in qpos:
-        if not math.isfinite(x):
-            finite = False
-    return math.sqrt(rate), tau_max, dq_max, finite
+    tau_max, tau_finite = _abs_max(tau)
+    dq_max, dq_finite = _abs_max(qvel)
+    _, q_finite = _abs_max(qpos)
+    return math.sqrt(rate), tau_max, dq_max, tau_finite and dq_finite and q_finite
 
 
 class Engine:
