@@ -51,12 +51,17 @@ class RobotDynamics:
                     self.support[f, model.joints[j].idx_v] = 1
         # M, C, g are views of Pinocchio's own buffers (updated in place, no copy per step), unless
         # this Pinocchio fills only the upper triangle of M (versions before 4): then M is a copy,
-        # symmetrized at each update.
+        # symmetrized at each update. C stays column-major (the kernels read it column by column).
         data = self.data
-        pin.crba(model, data, pin.neutral(model))
+        # CRBA in the WORLD convention (Pinocchio ≥ 3) is ~2 µs faster than LOCAL for the same M.
+        convention = getattr(pin, "Convention", None)
+        self._crba_args = (convention.WORLD,) if convention is not None else ()
+        pin.crba(model, data, pin.neutral(model), *self._crba_args)
         M0 = data.M
-        self._full_M = bool(np.allclose(M0, M0.T))
-        self.M = data.M if self._full_M else np.zeros((self.n, self.n))
+        self._full_M = bool(np.array_equal(M0, M0.T))
+        # Eigen is column-major; M is symmetric, so its transpose is the same matrix with contiguous rows
+        # (the kernels read M row by row).
+        self.M = data.M.T if self._full_M else np.zeros((self.n, self.n))
         self.C = data.C
         self.g = data.g
         self.J6 = np.zeros((nf, 6, self.n))
@@ -65,18 +70,33 @@ class RobotDynamics:
         self.R = self.T[:, :3, :3]
         self.p = self.T[:, :3, 3]
         self._zeros = np.zeros(self.n)
+        self._coriolis_fills_jacobians = self._check_coriolis_fills_jacobians()
+
+    def _check_coriolis_fills_jacobians(self) -> bool:
+        """Whether computeCoriolisMatrix leaves data.J and data.dJ equal to what
+        computeJointJacobiansTimeVariation gives (Pinocchio computes both in its forward pass): then
+        the step needs one kinematic pass, not two (~4 µs). Checked once, at a generic state."""
+        model = self.model
+        rng = np.random.default_rng(0)
+        q = pin.neutral(model) + rng.uniform(-0.5, 0.5, model.nq)
+        dq = rng.standard_normal(model.nv)
+        ref = model.createData()
+        pin.computeJointJacobiansTimeVariation(model, ref, q, dq)
+        pin.computeCoriolisMatrix(model, self.data, q, dq)
+        return bool(np.array_equal(ref.J, self.data.J) and np.array_equal(ref.dJ, self.data.dJ))
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """All terms at (q, q̇)."""
         model, data = self.model, self.data
-        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
+        if not self._coriolis_fills_jacobians:
+            pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         self._frames(True, dq)
         self._crba(q)
-        pin.computeCoriolisMatrix(model, data, q, dq)
         pin.computeGeneralizedGravity(model, data, q)
 
     def _crba(self, q: np.ndarray) -> None:
-        M = pin.crba(self.model, self.data, q)
+        M = pin.crba(self.model, self.data, q, *self._crba_args)
         if not self._full_M:
             self.M[:] = np.triu(M) + np.triu(M, 1).T
 

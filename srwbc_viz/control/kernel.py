@@ -260,17 +260,23 @@ def cholesky(A: np.ndarray, L: np.ndarray) -> None:
 
 @_jit
 def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
-    """Li = L⁻¹ for lower-triangular L (forward substitution, no general inversion)."""
+    """Li = L⁻¹ for lower-triangular L (forward substitution, no general inversion).
+
+    Row by row, L[i, i] Li[i, :] = eᵢ − Σ_{k<i} L[i, k] Li[k, :]: every update runs along a contiguous
+    row (twice as fast as column by column for n = 20).
+    """
     n = L.shape[0]
-    for j in range(n):
-        for i in range(j):
+    for i in range(n):
+        for j in range(n):
             Li[i, j] = 0.0
-        Li[j, j] = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            s = 0.0
-            for k in range(j, i):
-                s -= L[i, k] * Li[k, j]
-            Li[i, j] = s / L[i, i]
+        Li[i, i] = 1.0
+        for k in range(i):
+            lik = L[i, k]
+            for j in range(k + 1):
+                Li[i, j] -= lik * Li[k, j]
+        inv = 1.0 / L[i, i]
+        for j in range(i + 1):
+            Li[i, j] *= inv
 
 
 @_jit
@@ -572,10 +578,11 @@ def forward_dynamics(L, C, g, dq, tau, out):
     n = L.shape[0]
     b = np.empty(n)
     for i in range(n):
-        acc = tau[i] - g[i]
-        for k in range(n):
-            acc -= C[i, k] * dq[k]
-        b[i] = acc
+        b[i] = tau[i] - g[i]
+    for k in range(n):  # − C q̇, column by column (Pinocchio's C is column-major)
+        dk = dq[k]
+        for i in range(n):
+            b[i] -= C[i, k] * dk
     for i in range(n):  # L y = b
         acc = b[i]
         for k in range(i):
@@ -645,8 +652,10 @@ def _level_apply(Ublk, sig, act, o, m, kind, y, out):
 
 
 @_jit
-def _mu_apply(M, C, Jsh, Jsh_dot, o, m, y, out, t1, t2):
-    r"""out[o:o+m] = μᵢ y[o:o+m] with μᵢ = J̄ᵢ^#ᵀ (C J̄ᵢ^# + M d/dt J̄ᵢ^#) (diagonal block of (12b))."""
+def _mu_apply(M, C, Jsh, Jsh_dot, o, m, y, out, t1, t2, t3):
+    r"""out[o:o+m] = μᵢ y[o:o+m] with μᵢ = J̄ᵢ^#ᵀ (C J̄ᵢ^# + M d/dt J̄ᵢ^#) (diagonal block of (12b)).
+
+    t1, t2, t3: scratch (n,)."""
     n = M.shape[0]
     for k in range(n):
         s1 = 0.0
@@ -656,14 +665,26 @@ def _mu_apply(M, C, Jsh, Jsh_dot, o, m, y, out, t1, t2):
             s2 += Jsh_dot[k, o + a] * y[o + a]
         t1[k] = s1
         t2[k] = s2
+    _mat2_vec(C, M, t1, t2, t3)
     for a in range(m):
-        out[o + a] = 0.0
-    for k in range(n):
         s = 0.0
-        for c in range(n):
-            s += C[k, c] * t1[c] + M[k, c] * t2[c]
-        for a in range(m):
-            out[o + a] += Jsh[k, o + a] * s
+        for k in range(n):
+            s += Jsh[k, o + a] * t3[k]
+        out[o + a] = s
+
+
+@_jit
+def _mat2_vec(C, M, x, y, out):
+    r"""out = C x + M y for symmetric M, column by column (contiguous for Pinocchio's column-major
+    C; M[c, k] = M[k, c])."""
+    n = M.shape[0]
+    for k in range(n):
+        out[k] = 0.0
+    for c in range(n):
+        xc = x[c]
+        yc = y[c]
+        for k in range(n):
+            out[k] += C[k, c] * xc + M[c, k] * yc
 
 
 @_jit
@@ -731,6 +752,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     msum = off[r]
     t1 = np.empty(n)
     t2 = np.empty(n)
+    t3 = np.empty(n)
     tm = np.empty(msum)
     tm2 = np.empty(msum)
     fx = fext.copy()
@@ -797,7 +819,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
         _gain_apply(Ublk, sig, act, o, m, Dbar, xdt, dx, tm)
         if i == r - 1:
             break
-        _mu_apply(M, C, Jsh, Jsh_dot, o, m, xdt, tm2, t1, t2)
+        _mu_apply(M, C, Jsh, Jsh_dot, o, m, xdt, tm2, t1, t2, t3)
         for a in range(m):
             tm[o + a] = fx[o + a] - tm2[o + a] - dx[o + a] - kx[o + a]
         _level_apply(Ublk, sig, act, o, m, _LAMBDA_PINV, tm, xdd_ref)
@@ -807,11 +829,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     apply_B(J, Jsh, off, xdd_ref, B_ref)
 
     # (μ v) stacked: J̄^#ᵀ (C J̄^# v + M d/dt J̄^# v); the running sums above end as J̄^# v, d/dt J̄^# v.
-    for k in range(n):
-        s = 0.0
-        for c in range(n):
-            s += C[k, c] * w_acc[c] + M[k, c] * wd_acc[c]
-        t1[k] = s
+    _mat2_vec(C, M, w_acc, wd_acc, t1)
     mu_v = np.empty(msum)
     for a in range(msum):
         s = 0.0
@@ -836,7 +854,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
             lam_arg[o + a] = la
             mu_arg[o + a] = ma
         _level_apply(Ublk, sig, act, o, m, _LAMBDA, lam_arg, tm)
-        _mu_apply(M, C, Jsh, Jsh_dot, o, m, mu_arg, tm2, t1, t2)
+        _mu_apply(M, C, Jsh, Jsh_dot, o, m, mu_arg, tm2, t1, t2, t3)
         _level_apply(Ublk, sig, act, o, m, _GAMMA, fx, lam_arg)
         for a in range(m):
             s = 0.0
