@@ -539,3 +539,30 @@ def test_forward_dynamics_matches_pinocchio_aba(make_controller, random_states, 
         tau_ext = rng.normal(0, 5, robot.n)
         assert np.allclose(ctrl.forward_dynamics(tau, tau_ext), pin.aba(robot.pin_model, data, q, dq, tau + tau_ext),
                            atol=1e-8)
+
+
+@pytest.mark.parametrize("nsc", [False, True])
+def test_one_call_step_equals_the_step_kernel_by_kernel(make_controller, robot, nsc):
+    """kernel.step (one compiled call, used for built-in tasks) gives what the kernels called one by one
+    give (the path for hierarchies with custom tasks), through a fade, with external forces and torques."""
+    fused, parts = make_controller(null_space_compliance=nsc), make_controller(null_space_compliance=nsc)
+    parts._fusable = False
+    rng = np.random.default_rng(12)
+    q0, n = robot.q_home, robot.n
+    fractional = 0
+    for k in range(400):
+        t = k * 1e-3
+        q = q0 + 0.4 * np.sin(2.0 * t + np.arange(n))
+        dq = 0.8 * np.cos(2.0 * t + np.arange(n))
+        if k == 100:
+            for c in (fused, parts):
+                c.set_enabled("left_tcp_orientation", False)
+        f_ext, tau_ext = rng.normal(0, 5, fused.msum), rng.normal(0, 2, n)
+        tau_a, diag_a = fused.step(q, dq, t, f_ext=f_ext, tau_ext=tau_ext)
+        tau_b, diag_b = parts.step(q, dq, t, f_ext=f_ext, tau_ext=tau_ext)
+        assert np.allclose(tau_a, tau_b, rtol=1e-9, atol=1e-9), k
+        for key in ("sigma", "activation", "error", "error_dot", "task_force", "threshold"):
+            assert np.allclose(getattr(diag_a, key), getattr(diag_b, key), rtol=1e-9, atol=1e-9), (k, key)
+        assert np.array_equal(diag_a.rank, diag_b.rank)
+        fractional += bool(np.any((diag_a.activation > 0) & (diag_a.activation < 1)))
+    assert fractional > 50  # the fade and the motion passed through fractional activations

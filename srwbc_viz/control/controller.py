@@ -299,25 +299,25 @@ class Controller:
     def _alloc(self) -> None:
         n, msum, r = self.n, int(self.offsets[-1]), len(self.tasks)
         self.msum = msum
-        self._J = np.zeros((msum, n))
-        self._Jdot = np.zeros((msum, n))
+        frame_tasks = [i for i, t in enumerate(self.tasks) if isinstance(t, FrameTask)]
+        rows = sum(self.tasks[i].dim for i in frame_tasks)
+        # The per-step arrays are views of one float and one int buffer (kernel.workspace), so that a step
+        # is one compiled call; what a step reports (σ, a, x̃, ẋ̃, F, δ, h, τ) is their contiguous head
+        # (one copy per step for the diagnostics).
+        self._ws, self._wi, w = kernel.workspace(n, msum, r, rows)
+        reported = kernel.WS_FLOAT[:8]
+        self._out = self._ws[:sum(w[k].size for k in reported)]
+        self._out_slices, start = {}, 0
+        for key in reported:
+            self._out_slices[key] = slice(start, start + w[key].size)
+            start += w[key].size
+        w["off"][:] = self.offsets
+        self.offsets = w["off"]
+        self._J, self._Jdot, self._xerr = w["J"], w["Jdot"], w["xerr"]
         self._J_ref = np.zeros((msum, n))  # at the reference configuration
         self._Jdot_ref = np.zeros((msum, n))
-        # What a step reports lives in one buffer (one copy per step for the diagnostics):
-        # σ, a, x̃, ẋ̃, F (Σm each), δ, h (r each), τ (n).
-        sizes = {"sig": msum, "act": msum, "xerr": msum, "xdt": msum, "F": msum, "delta": r, "width": r, "tau": n}
-        self._out = np.zeros(sum(sizes.values()))
-        self._out_slices = {}
-        start = 0
-        for key, size in sizes.items():
-            self._out_slices[key] = slice(start, start + size)
-            start += size
-        out = {key: self._out[sl] for key, sl in self._out_slices.items()}
-        self._xerr = out["xerr"]
-        self._xd_des = np.zeros(msum)
-        self._xdd_des = np.zeros(msum)
-        self._Kbar = np.zeros((msum, msum))
-        self._Dbar = np.zeros((msum, msum))
+        self._xd_des, self._xdd_des = w["xd_des"], w["xdd_des"]
+        self._Kbar, self._Dbar = w["Kbar"], w["Dbar"]
         self._views = []
         for i, t in enumerate(self.tasks):
             s = slice(self.offsets[i], self.offsets[i + 1])
@@ -327,42 +327,34 @@ class Controller:
             if isinstance(t, PostureTask):  # constant Jacobian: fill once
                 t.jacobian(None, self._J[s])
                 t.jacobian(None, self._J_ref[s])
-        frame_tasks = [i for i, t in enumerate(self.tasks) if isinstance(t, FrameTask)]
-        self._frame_dst = np.array([self.offsets[i] + k for i in frame_tasks for k in range(self.tasks[i].dim)],
-                                   dtype=np.int64)
-        self._frame_src = np.array([6 * self.tasks[i].slot + row for i in frame_tasks for row in self.tasks[i].rows],
-                                   dtype=np.int64)
+        self._frame_dst, self._frame_src = w["frame_dst"], w["frame_src"]
+        self._frame_dst[:] = [self.offsets[i] + k for i in frame_tasks for k in range(self.tasks[i].dim)]
+        self._frame_src[:] = [6 * self.tasks[i].slot + row for i in frame_tasks for row in self.tasks[i].rows]
         self._custom = [i for i, t in enumerate(self.tasks) if not isinstance(t, FrameTask | PostureTask)]
         # fused task errors (kernel.task_errors) for the built-in kinds
-        self._kind = np.array([t.kernel_kind for t in self.tasks], dtype=np.int64)
-        self._slot = np.array([t.slot if isinstance(t, FrameTask) else -1 for t in self.tasks], dtype=np.int64)
-        self._qidx = np.zeros(msum, dtype=np.int64)
+        self._kind, self._slot, self._qidx = w["kind"], w["slot"], w["qidx"]
+        self._kind[:] = [t.kernel_kind for t in self.tasks]
+        self._slot[:] = [t.slot if isinstance(t, FrameTask) else -1 for t in self.tasks]
         for i, t in enumerate(self.tasks):
             if isinstance(t, PostureTask):
                 self._qidx[self.offsets[i]:self.offsets[i + 1]] = t.index
-        self._ref_vec = np.zeros(msum)
-        self._ref_rot = np.tile(np.eye(3), (r, 1, 1))
+        self._ref_vec, self._ref_rot = w["ref_vec"], w["ref_rot"]
+        self._ref_rot[:] = np.eye(3)
         self._custom_errors = [i for i, t in enumerate(self.tasks) if t.kernel_kind == kernel.KIND_OTHER]
-        self._ff_on = np.array([not t.impedance_only for t in self.tasks])
-        self._dyn_on = self._ff_on.copy()
-        self._delta = out["delta"]
-        self._width = out["width"]
-        self._L = np.zeros((n, n))
-        self._Linv = np.zeros((n, n))
-        self._Jsh = np.zeros((n, msum))
-        self._Jsh_prev = np.zeros((n, msum))
-        self._Jsh_dot = np.zeros((n, msum))
-        self._Ublk = np.zeros((msum, msum))
-        self._sig = out["sig"]
-        self._act = out["act"]
-        self._V = np.zeros((n, msum))
-        self._rank = np.zeros(r, dtype=np.int64)
-        self._Rwarm = np.eye(msum)  # warm start of the per-level SVDs
-        self._identity = np.array([isinstance(t, PostureTask) and np.array_equal(t.index, np.arange(n))
-                                   for t in self.tasks])  # levels with Jᵢ = I
-        self._tau = out["tau"]
-        self._F = out["F"]
-        self._xdt = out["xdt"]
+        # one call per step (kernel.step) unless Python code of custom tasks runs in between
+        self._fusable = not (self._custom or self._custom_errors)
+        self._ff_on, self._dyn_on = w["ff_on"], w["dyn_on"]
+        self._ff_on[:] = [not t.impedance_only for t in self.tasks]
+        self._dyn_on[:] = self._ff_on
+        self._delta, self._width = w["delta"], w["width"]
+        self._L, self._Linv = w["L"], w["Linv"]
+        self._Jsh, self._Jsh_prev, self._Jsh_dot = w["Jsh"], w["Jsh_prev"], w["Jsh_dot"]
+        self._Ublk, self._V, self._sig, self._act, self._rank = w["Ublk"], w["V"], w["sig"], w["act"], w["rank"]
+        self._Rwarm = w["Rwarm"]  # warm start of the per-level SVDs
+        self._Rwarm[:] = np.eye(msum)
+        self._identity = w["identity"]  # levels with Jᵢ = I
+        self._identity[:] = [isinstance(t, PostureTask) and np.array_equal(t.index, np.arange(n)) for t in self.tasks]
+        self._tau, self._F, self._xdt = w["tau"], w["F"], w["xdt"]
         self._enabled = np.array([t.enabled for t in self.tasks])
         self._zeros_m = np.zeros(msum)
         self._zeros_n = np.zeros(n)
@@ -534,13 +526,33 @@ class Controller:
                 entry is replaced by (30).
             tau_ext: External joint torques τ^ext (n,) (e.g. Σ Jᵀ wrench over all contacts).
         """
-        q = np.asarray(q, dtype=float)
-        dq = np.asarray(dq, dtype=float)
+        q = np.ascontiguousarray(q, dtype=float)
+        dq = np.ascontiguousarray(dq, dtype=float)
         if q.shape != (self.n,) or dq.shape != (self.n,):
             raise SrwbcError(f"q and dq must have shape ({self.n},), got {q.shape} and {dq.shape}")
         dyn = self.dyn
-        dyn.update(q, dq)
         self._dq_last = dq
+        fused = self._fusable and not self._missing_references and self.params.mu_mode == "numeric"
+        dyn.update(q, dq, jacobians=not fused)
+        if fused:  # the same computation as below, in one compiled call (kernel.step)
+            self._update_thresholds(t)
+            dt, history = self._derivative_step(t)
+            kernel.step(self._ws, self._wi, dyn.M, dyn.C, dyn.g, dyn.Jw, dyn.dJw, q, dq, dyn.T, dyn.support, dyn.J6,
+                        dyn.dJ6, self._stack_fext(f_ext), self._joint_torque(tau_ext), self._mode, dt,
+                        self.params.mu_rate_limit, history, self.params.null_space_compliance)
+        else:
+            self._step_parts(q, dq, t, f_ext, tau_ext)
+        self._t_prev = t
+        buf = self._out.copy()
+        sl = self._out_slices
+        diag = StepDiagnostics(
+            t, self.task_names, self.kinds, self.offsets, self._enabled.copy(), buf[sl["sig"]], buf[sl["act"]],
+            self._rank.copy(), buf[sl["delta"]], buf[sl["width"]], buf[sl["xerr"]], buf[sl["xdt"]], buf[sl["F"]])
+        return StepResult(buf[sl["tau"]], diag)
+
+    def _step_parts(self, q, dq, t, f_ext, tau_ext) -> None:
+        """The step kernel by kernel, with the Python of custom tasks in between (see kernel.step)."""
+        dyn = self.dyn
         self._fill(dyn, self._J, self._Jdot)
         if self._missing_references:
             for i, task in enumerate(self.tasks):
@@ -558,23 +570,29 @@ class Controller:
         if self.params.mu_mode == "exact":
             self._Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
         else:
-            dt = (t - self._t_prev) if self._t_prev is not None else 0.0
-            history = 0.0 < dt <= 10.0 * self.params.dt
-            kernel.differentiate_jsharp(self._Jsh, self._Jsh_prev, self._Jsh_dot, dt if history else 1.0,
-                                        self.params.mu_rate_limit, history)
-        self._t_prev = t
+            dt, history = self._derivative_step(t)
+            kernel.differentiate_jsharp(self._Jsh, self._Jsh_prev, self._Jsh_dot, dt, self.params.mu_rate_limit,
+                                        history)
         fx = self._stack_fext(f_ext)
-        tx = self._zeros_n if tau_ext is None else np.asarray(tau_ext, dtype=float)
+        tx = self._joint_torque(tau_ext)
         kernel.control_law(dyn.M, dyn.C, dyn.g, self._J, self._Jdot, self.offsets, self._L, self._V, self._Jsh,
                            self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
                            self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
                            self.params.null_space_compliance, self._tau, self._F, self._xdt)
-        buf = self._out.copy()
-        sl = self._out_slices
-        diag = StepDiagnostics(
-            t, self.task_names, self.kinds, self.offsets, self._enabled.copy(), buf[sl["sig"]], buf[sl["act"]],
-            self._rank.copy(), buf[sl["delta"]], buf[sl["width"]], buf[sl["xerr"]], buf[sl["xdt"]], buf[sl["F"]])
-        return StepResult(buf[sl["tau"]], diag)
+
+    def _derivative_step(self, t: float) -> tuple[float, bool]:
+        """(dt, history) of the numerical derivative: no history on the first step or after a gap."""
+        dt = (t - self._t_prev) if self._t_prev is not None else 0.0
+        history = 0.0 < dt <= 10.0 * self.params.dt
+        return (dt if history else 1.0), history
+
+    def _joint_torque(self, tau_ext) -> np.ndarray:
+        if tau_ext is None:
+            return self._zeros_n
+        arr = np.ascontiguousarray(tau_ext, dtype=float)
+        if arr.shape != (self.n,):
+            raise SrwbcError(f"tau_ext must have shape ({self.n},), got {arr.shape}")
+        return arr
 
     def _stack_fext(self, f_ext) -> np.ndarray:
         if f_ext is None:
@@ -585,7 +603,7 @@ class Controller:
                 i = self.index(name)
                 out[self.offsets[i]:self.offsets[i + 1]] = value
             return out
-        arr = np.asarray(f_ext, dtype=float)
+        arr = np.ascontiguousarray(f_ext, dtype=float)
         if arr.shape != (self.msum,):
             raise SrwbcError(f"f_ext must have shape ({self.msum},) or be a mapping task -> force")
         return arr

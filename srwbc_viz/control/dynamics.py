@@ -25,6 +25,7 @@ class RobotDynamics:
         LOCAL_WORLD_ALIGNED convention (origin velocity and angular velocity in world axes), so that
         ẍ = J q̈ + J̇ q̇ for the frame's origin position and angular velocity.
       * ``T[k]`` (4, 4): T_world_frame, with views ``R[k]`` (3, 3) and ``p[k]`` (3,).
+      * ``Jw``, ``dJw`` (6, n): Pinocchio's joint Jacobians (WORLD convention) and their time variation.
 
     Arrays are reused between updates; copy what you keep.
     """
@@ -64,6 +65,8 @@ class RobotDynamics:
         self.M = data.M.T if self._full_M else np.zeros((self.n, self.n))
         self.C = data.C
         self.g = data.g
+        self.Jw = data.J  # joints' Jacobians in the WORLD convention and their time variation
+        self.dJw = data.dJ
         self.J6 = np.zeros((nf, 6, self.n))
         self.dJ6 = np.zeros((nf, 6, self.n))
         self.T = np.zeros((nf, 4, 4))  # T_world_frame; R and p are views into it
@@ -85,13 +88,14 @@ class RobotDynamics:
         pin.computeCoriolisMatrix(model, self.data, q, dq)
         return bool(np.array_equal(ref.J, self.data.J) and np.array_equal(ref.dJ, self.data.dJ))
 
-    def update(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """All terms at (q, q̇)."""
+    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True) -> None:
+        """All terms at (q, q̇); with ``jacobians=False`` all but J6 and dJ6 (the caller computes them
+        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does)."""
         model, data = self.model, self.data
         pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
         if not self._coriolis_fills_jacobians:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        self._frames(True, dq)
+        self._frames(True, dq, jacobians)
         self._crba(q)
         pin.computeGeneralizedGravity(model, data, q)
 
@@ -112,9 +116,10 @@ class RobotDynamics:
         self._frames(False)
         self._crba(q)
 
-    def _frames(self, with_dot: bool, dq: np.ndarray | None = None) -> None:
+    def _frames(self, with_dot: bool, dq: np.ndarray | None = None, jacobians: bool = True) -> None:
         model, data = self.model, self.data
         for k, fid in enumerate(self.frame_ids):  # only the task frames, one copy each
             self.T[k] = pin.updateFramePlacement(model, data, fid).homogeneous
-        kernel.frame_jacobians(data.J, data.dJ if with_dot else data.J, self._zeros if dq is None else dq, self.p,
-                               self.support, self.J6, self.dJ6, with_dot)
+        if jacobians:
+            kernel.frame_jacobians(self.Jw, self.dJw, self._zeros if dq is None else dq, self.p, self.support,
+                                   self.J6, self.dJ6, with_dot)

@@ -47,6 +47,8 @@ __all__ = [
     "KIND_ROTATION",
     "KIND_TRANSLATION",
     "SMOOTH",
+    "WS_FLOAT",
+    "WS_INT",
     "activation",
     "apply_B",
     "cholesky",
@@ -58,8 +60,10 @@ __all__ = [
     "gather_rows",
     "log3",
     "lower_inverse",
+    "step",
     "svd_rows",
     "task_errors",
+    "workspace",
     "wrap_angle",
 ]
 
@@ -882,3 +886,93 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
         for c in range(k + 1):
             s += L[k, c] * wv[c]
         tau[k] = s
+
+
+# ---------------------------------------------------------------------------- one call per step
+# numba unboxes every array argument of a call (~0.13 µs each here), and the step's kernels take ~70
+# of them. So the controller keeps its per-step arrays in two buffers, one float64 and one int64,
+# laid out by `workspace`, and a step with built-in tasks is one call (`step`) that takes views of them.
+
+#: Float arrays of the workspace, in buffer order; the first eight are what a step reports (one copy).
+WS_FLOAT = ("sig", "act", "xerr", "xdt", "F", "delta", "width", "tau",
+            "J", "Jdot", "ref_vec", "ref_rot", "xd_des", "xdd_des", "Kbar", "Dbar",
+            "L", "Linv", "Jsh", "Jsh_prev", "Jsh_dot", "Ublk", "V", "Rwarm")
+#: Integer arrays of the workspace (flags as 0/1).
+WS_INT = ("off", "kind", "slot", "qidx", "rank", "identity", "ff_on", "dyn_on", "frame_src", "frame_dst")
+(_W_SIG, _W_ACT, _W_XERR, _W_XDT, _W_F, _W_DELTA, _W_WIDTH, _W_TAU, _W_J, _W_JDOT, _W_REFV, _W_REFR, _W_XD,
+ _W_XDD, _W_K, _W_D, _W_L, _W_LINV, _W_JSH, _W_JSHP, _W_JSHD, _W_U, _W_V, _W_RW) = range(len(WS_FLOAT))
+(_W_OFF, _W_KIND, _W_SLOT, _W_QIDX, _W_RANK, _W_IDENT, _W_FF, _W_DYN, _W_SRC, _W_DST) = range(len(WS_INT))
+_HEADER = 4  # wi[:4] = n, Σm, r, rows; then the float arrays' bounds, then the int arrays' bounds
+_NF = len(WS_FLOAT)
+_NI = len(WS_INT)
+
+
+def workspace(n: int, msum: int, r: int, rows: int):
+    """Zeroed buffers ``(ws, wi)`` and a dict of named views into them (shapes below), for a
+    hierarchy of r levels, Σm task coordinates, n joints and ``rows`` frame-Jacobian rows."""
+    fshape = {"sig": (msum,), "act": (msum,), "xerr": (msum,), "xdt": (msum,), "F": (msum,), "delta": (r,),
+              "width": (r,), "tau": (n,), "J": (msum, n), "Jdot": (msum, n), "ref_vec": (msum,),
+              "ref_rot": (r, 3, 3), "xd_des": (msum,), "xdd_des": (msum,), "Kbar": (msum, msum),
+              "Dbar": (msum, msum), "L": (n, n), "Linv": (n, n), "Jsh": (n, msum), "Jsh_prev": (n, msum),
+              "Jsh_dot": (n, msum), "Ublk": (msum, msum), "V": (n, msum), "Rwarm": (msum, msum)}
+    ishape = {"off": (r + 1,), "kind": (r,), "slot": (r,), "qidx": (msum,), "rank": (r,), "identity": (r,),
+              "ff_on": (r,), "dyn_on": (r,), "frame_src": (rows,), "frame_dst": (rows,)}
+    fbounds = np.concatenate([[0], np.cumsum([int(np.prod(fshape[k])) for k in WS_FLOAT])])
+    start = _HEADER + _NF + 1 + _NI + 1
+    ibounds = start + np.concatenate([[0], np.cumsum([int(np.prod(ishape[k])) for k in WS_INT])])
+    ws = np.zeros(int(fbounds[-1]))
+    wi = np.zeros(int(ibounds[-1]), dtype=np.int64)
+    wi[:_HEADER] = n, msum, r, rows
+    wi[_HEADER:_HEADER + _NF + 1] = fbounds
+    wi[_HEADER + _NF + 1:start] = ibounds
+    views = {k: ws[fbounds[j]:fbounds[j + 1]].reshape(fshape[k]) for j, k in enumerate(WS_FLOAT)}
+    views.update({k: wi[ibounds[j]:ibounds[j + 1]].reshape(ishape[k]) for j, k in enumerate(WS_INT)})
+    return ws, wi, views
+
+
+@_jit
+def _fv(ws, wi, k):
+    return ws[wi[_HEADER + k]:wi[_HEADER + k + 1]]
+
+
+@_jit
+def _iv(wi, k):
+    b = _HEADER + _NF + 1 + k
+    return wi[wi[b]:wi[b + 1]]
+
+
+@_jit
+def step(ws, wi, M, C, g, Jw, dJw, q, dq, T, support, J6, dJ6, fext, tau_ext, mode, dt, rate_limit, history,
+         nsc):
+    r"""One control step with built-in tasks: frame Jacobians (``frame_jacobians``), stacked task
+    Jacobians (``gather_rows``), task errors, the decomposition, the numerical d/dt J̄^# and the
+    control law, on the workspace ``(ws, wi)``; the same functions the controller calls one by one
+    when a hierarchy has custom tasks. M, C, g, Jw, dJw: Pinocchio's terms; T (F, 4, 4) the task
+    frames' placements; the rest as in the functions above."""
+    n = wi[0]
+    msum = wi[1]
+    r = wi[2]
+    J = _fv(ws, wi, _W_J).reshape((msum, n))
+    Jdot = _fv(ws, wi, _W_JDOT).reshape((msum, n))
+    L = _fv(ws, wi, _W_L).reshape((n, n))
+    Jsh = _fv(ws, wi, _W_JSH).reshape((n, msum))
+    Jsh_dot = _fv(ws, wi, _W_JSHD).reshape((n, msum))
+    Ublk = _fv(ws, wi, _W_U).reshape((msum, msum))
+    V = _fv(ws, wi, _W_V).reshape((n, msum))
+    sig = _fv(ws, wi, _W_SIG)
+    act = _fv(ws, wi, _W_ACT)
+    xerr = _fv(ws, wi, _W_XERR)
+    off = _iv(wi, _W_OFF)
+    p = T[:, :3, 3]
+    frame_jacobians(Jw, dJw, dq, p, support, J6, dJ6, True)
+    gather_rows(J6, dJ6, _iv(wi, _W_SRC), _iv(wi, _W_DST), J, Jdot, True)
+    task_errors(_iv(wi, _W_KIND), _iv(wi, _W_SLOT), off, T[:, :3, :3], p, q, _iv(wi, _W_QIDX),
+                _fv(ws, wi, _W_REFV), _fv(ws, wi, _W_REFR).reshape((r, 3, 3)), xerr)
+    decompose(M, J, off, _fv(ws, wi, _W_DELTA), _fv(ws, wi, _W_WIDTH), mode, L,
+              _fv(ws, wi, _W_LINV).reshape((n, n)), Jsh, Ublk, sig, act, V, _iv(wi, _W_RANK),
+              _fv(ws, wi, _W_RW).reshape((msum, msum)), _iv(wi, _W_IDENT))
+    differentiate_jsharp(Jsh, _fv(ws, wi, _W_JSHP).reshape((n, msum)), Jsh_dot, dt, rate_limit, history)
+    control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, xerr, _fv(ws, wi, _W_XD),
+                _fv(ws, wi, _W_XDD), _fv(ws, wi, _W_K).reshape((msum, msum)),
+                _fv(ws, wi, _W_D).reshape((msum, msum)), _iv(wi, _W_FF), _iv(wi, _W_DYN), fext, tau_ext, nsc,
+                _fv(ws, wi, _W_TAU), _fv(ws, wi, _W_F), _fv(ws, wi, _W_XDT))
