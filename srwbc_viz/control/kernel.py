@@ -1,7 +1,8 @@
 r"""The controller's per-step numerics as a few fused, compiled functions (numba).
 
 Why compiled: the method is ~0.1 MFLOP a step, but a NumPy transcription makes ~200 small calls
-(one 3×20 SVD alone is ~25 µs of call overhead) and takes ~1.4 ms. Here each step is three calls.
+(one 3×20 SVD alone is ~25 µs of call overhead) and takes ~1.4 ms. Here a step is one call
+(``step``) on the controller's workspace (see the end of this module).
 
 Notation (the paper's): M = L Lᵀ (Cholesky), Ĵᵢ := J̄ᵢ L⁻ᵀ, and Pᵢ := L⁻¹ Nᵢ L, so that the
 recursion (18b) Nᵢ = Nᵢ₋₁ − L Vᵢ Aᵢ Vᵢᵀ L⁻¹ reads Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (P₀ = I) and the prioritized
