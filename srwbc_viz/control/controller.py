@@ -532,9 +532,11 @@ class Controller:
             raise SrwbcError(f"q and dq must have shape ({self.n},), got {q.shape} and {dq.shape}")
         dyn = self.dyn
         self._dq_last = dq
-        fused = self._fusable and not self._missing_references and self.params.mu_mode == "numeric"
+        fused = self._fusable and self.params.mu_mode == "numeric"
         dyn.update(q, dq, jacobians=not fused)
         if fused:  # the same computation as below, in one compiled call (kernel.step)
+            if self._missing_references:
+                self._hold_current_pose(q)
             self._update_thresholds(t)
             dt, history = self._derivative_step(t)
             kernel.step(self._ws, self._wi, dyn.M, dyn.C, dyn.g, dyn.Jw, dyn.dJw, q, dq, dyn.T, dyn.support, dyn.J6,
@@ -555,10 +557,7 @@ class Controller:
         dyn = self.dyn
         self._fill(dyn, self._J, self._Jdot)
         if self._missing_references:
-            for i, task in enumerate(self.tasks):
-                if task.reference is None:
-                    self.set_reference(i, task.current(dyn, q))
-            self._missing_references = False
+            self._hold_current_pose(q)
         kernel.task_errors(self._kind, self._slot, self.offsets, dyn.R, dyn.p, q, self._qidx, self._ref_vec,
                            self._ref_rot, self._xerr)
         for i in self._custom_errors:
@@ -579,6 +578,13 @@ class Controller:
                            self._Jsh_dot, self._Ublk, self._sig, self._act, dq, self._xerr, self._xd_des,
                            self._xdd_des, self._Kbar, self._Dbar, self._ff_on, self._dyn_on, fx, tx,
                            self.params.null_space_compliance, self._tau, self._F, self._xdt)
+
+    def _hold_current_pose(self, q) -> None:
+        """Tasks without a reference get the current pose (frame poses and q of this step)."""
+        for i, task in enumerate(self.tasks):
+            if task.reference is None:
+                self.set_reference(i, task.current(self.dyn, q))
+        self._missing_references = False
 
     def _derivative_step(self, t: float) -> tuple[float, bool]:
         """(dt, history) of the numerical derivative: no history on the first step or after a gap."""

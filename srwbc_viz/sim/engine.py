@@ -192,6 +192,14 @@ class Engine:
         self._zeros_n = np.zeros(self.n)
         self._zeros_m = np.zeros(self.controller.msum)
 
+    def warm_up(self) -> None:
+        """Run two controller steps on a throwaway controller, so that numba compiles the kernels (about
+        30 s on a fresh install) or loads them from its cache before a realtime run, not in its first tick."""
+        ctrl = Controller.from_config(self.robot.pin_model, self.scenario.controller)
+        q_ref, dq_ref, _ = self.trajectory(0.0)
+        ctrl.step(q_ref, dq_ref, 0.0)
+        ctrl.step(q_ref, dq_ref, self.dt)
+
     # -------------------------------------------------------------------------------- commands
     def apply(self, cmd: C.Command) -> None:
         """Validate and apply a command; raises CommandError (and changes nothing) when invalid."""

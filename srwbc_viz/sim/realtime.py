@@ -261,6 +261,7 @@ class _Loop:
         self.quit = False
         self.restarted = False
         self.priority = "normal"
+        self.engine.warm_up()
         self.reset_stats()
 
     def reset_stats(self) -> None:
