@@ -305,7 +305,7 @@ class Controller:
         # is one compiled call; what a step reports (σ, a, x̃, ẋ̃, F, δ, h, τ) is their contiguous head
         # (one copy per step for the diagnostics).
         self._ws, self._wi, w = kernel.workspace(n, msum, r, rows)
-        reported = kernel.WS_FLOAT[:8]
+        reported = kernel.WS_FLOAT[:kernel.WS_REPORTED]
         self._out = self._ws[:sum(w[k].size for k in reported)]
         self._out_slices, start = {}, 0
         for key in reported:

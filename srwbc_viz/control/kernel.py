@@ -50,6 +50,7 @@ __all__ = [
     "SMOOTH",
     "WS_FLOAT",
     "WS_INT",
+    "WS_REPORTED",
     "activation",
     "apply_B",
     "cholesky",
@@ -894,10 +895,11 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
 # of them. So the controller keeps its per-step arrays in two buffers, one float64 and one int64,
 # laid out by `workspace`, and a step with built-in tasks is one call (`step`) that takes views of them.
 
-#: Float arrays of the workspace, in buffer order; the first eight are what a step reports (one copy).
+#: Float arrays of the workspace, in buffer order; the first WS_REPORTED are what a step reports (one copy).
 WS_FLOAT = ("sig", "act", "xerr", "xdt", "F", "delta", "width", "tau",
             "J", "Jdot", "ref_vec", "ref_rot", "xd_des", "xdd_des", "Kbar", "Dbar",
             "L", "Linv", "Jsh", "Jsh_prev", "Jsh_dot", "Ublk", "V", "Rwarm")
+WS_REPORTED = 8
 #: Integer arrays of the workspace (flags as 0/1).
 WS_INT = ("off", "kind", "slot", "qidx", "rank", "identity", "ff_on", "dyn_on", "frame_src", "frame_dst")
 (_W_SIG, _W_ACT, _W_XERR, _W_XDT, _W_F, _W_DELTA, _W_WIDTH, _W_TAU, _W_J, _W_JDOT, _W_REFV, _W_REFR, _W_XD,
