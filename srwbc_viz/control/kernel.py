@@ -453,7 +453,9 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
     act[:] = 0.0
     Jsh[:, :] = 0.0
     w = np.empty(n)
-    live = np.empty(n, dtype=np.int64)
+    vj = np.empty(n)
+    Z = np.empty((n, n))  # rows: L⁻ᵀ vⱼ of the live directions
+    Ul = np.empty((n, n))  # rows: (aⱼ/σⱼ) uⱼ
     Rm = np.empty((n, n))
     QT = np.empty((n, n))
     X = np.empty((n, n))
@@ -534,35 +536,34 @@ def decompose(M, J, off, delta, width, mode, L, Linv, Jsh, Ublk, sig, act, V, ra
             act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
         # Shaped J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ) (18a), over directions with a > 0 (J̄ᵢ = Uᵢ AΣ Vᵢᵀ Lᵀ is
         # only ever applied in factored form)
+        # Z = L⁻ᵀ Vₗ (the live directions, one contiguous row each) and Uₗ AΣ⁻¹, then
+        # J̄ᵢ^# = Σₜ zₜ (aₜ/σₜ) uₜᵀ, a rank-na update along contiguous rows of Jsh
         na = 0
         for j in range(p):
-            if act[o + j] > 0.0:
-                live[na] = j
-                na += 1
-        if identity[i] and projector and d < m:
-            # Jᵢ = I and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Uᵢ Σᵢ and
-            # J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ = Uᵢ A Uᵢᵀ
-            for rr in range(m):
-                for a in range(m):
-                    acc = 0.0
-                    for t in range(na):
-                        j = live[t]
-                        acc += Ublk[o + rr, o + j] * act[o + j] * Ublk[o + a, o + j]
-                    Jsh[rr, o + a] = acc
-        else:
-            for a in range(m):  # S ← (Vᵢ AΣ⁻¹ Uᵢᵀ)ᵀ, m × n
+            aj = act[o + j]
+            if aj <= 0.0:
+                continue
+            coef = aj / sig[o + j]
+            for a in range(m):
+                Ul[na, a] = coef * Ublk[o + a, o + j]
+            if identity[i] and projector and d < m:
+                # Jᵢ = I and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Uᵢ Σᵢ (no product)
                 for k in range(n):
+                    Z[na, k] = sig[o + j] * Ublk[o + k, o + j]
+            else:
+                for k in range(n):
+                    vj[k] = V[k, o + j]
+                for rr in range(n):  # (L⁻ᵀ v)[rr] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] v[k]
                     acc = 0.0
-                    for t in range(na):
-                        j = live[t]
-                        acc += Ublk[o + a, o + j] * (act[o + j] / sig[o + j]) * V[k, o + j]
-                    S[a, k] = acc
-            for rr in range(n):
+                    for k in range(rr, n):
+                        acc += LinvT[rr, k] * vj[k]
+                    Z[na, rr] = acc
+            na += 1
+        for rr in range(n):
+            for t in range(na):
+                z = Z[t, rr]
                 for a in range(m):
-                    acc = 0.0
-                    for k in range(rr, n):  # (L⁻ᵀ Y)[rr, a] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] Y[k, a]
-                        acc += LinvT[rr, k] * S[a, k]
-                    Jsh[rr, o + a] = acc
+                    Jsh[rr, o + a] += z * Ul[t, a]
         if i == r - 1:
             break  # the last Nᵣ is not needed
         # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (an orthogonal projector while every activation is 0 or 1)
