@@ -642,8 +642,10 @@ def _coeff(kind, s, a):
 
 
 @_jit
-def _level_apply(Ublk, sig, act, o, m, kind, y, out):
-    """out[o:o+m] = Uᵢ diag(c) Uᵢᵀ y[o:o+m] (Λᵢ, Λᵢ^#, ΛᵢΛᵢ^# or (J̄ᵢJ̄ᵢ^#)ᵀ, by ``kind``)."""
+def _level_apply(UT, sig, act, o, m, kind, y, out):
+    """out[o:o+m] = Uᵢ diag(c) Uᵢᵀ y[o:o+m] (Λᵢ, Λᵢ^#, ΛᵢΛᵢ^# or (J̄ᵢJ̄ᵢ^#)ᵀ, by ``kind``).
+
+    UT: Ublkᵀ (row o + j is uⱼ, contiguous)."""
     for a in range(m):
         out[o + a] = 0.0
     for j in range(m):
@@ -652,32 +654,38 @@ def _level_apply(Ublk, sig, act, o, m, kind, y, out):
             continue
         s = 0.0
         for a in range(m):
-            s += Ublk[o + a, o + j] * y[o + a]
+            s += UT[o + j, o + a] * y[o + a]
         s *= c
         for a in range(m):
-            out[o + a] += Ublk[o + a, o + j] * s
+            out[o + a] += UT[o + j, o + a] * s
 
 
 @_jit
-def _mu_apply(M, C, Jsh, Jsh_dot, o, m, y, out, t1, t2, t3):
+def _mu_apply(M, C, JT, JdT, o, m, y, out, t1, t2, t3):
     r"""out[o:o+m] = μᵢ y[o:o+m] with μᵢ = J̄ᵢ^#ᵀ (C J̄ᵢ^# + M d/dt J̄ᵢ^#) (diagonal block of (12b)).
 
-    t1, t2, t3: scratch (n,)."""
+    JT, JdT: J̄^#ᵀ and d/dt J̄^#ᵀ (Σm, n); t1, t2, t3: scratch (n,)."""
     n = M.shape[0]
-    for k in range(n):
-        s1 = 0.0
-        s2 = 0.0
-        for a in range(m):
-            s1 += Jsh[k, o + a] * y[o + a]
-            s2 += Jsh_dot[k, o + a] * y[o + a]
-        t1[k] = s1
-        t2[k] = s2
+    _rows_combination(JT, o, m, y, t1)
+    _rows_combination(JdT, o, m, y, t2)
     _mat2_vec(C, M, t1, t2, t3)
     for a in range(m):
         s = 0.0
         for k in range(n):
-            s += Jsh[k, o + a] * t3[k]
+            s += JT[o + a, k] * t3[k]
         out[o + a] = s
+
+
+@_jit
+def _rows_combination(AT, o, m, y, out):
+    """out = Σₐ y[o + a] AT[o + a, :] (= A[:, o:o+m] y[o:o+m] for AT = Aᵀ), along contiguous rows."""
+    n = AT.shape[1]
+    for k in range(n):
+        out[k] = 0.0
+    for a in range(m):
+        ya = y[o + a]
+        for k in range(n):
+            out[k] += ya * AT[o + a, k]
 
 
 @_jit
@@ -695,9 +703,9 @@ def _mat2_vec(C, M, x, y, out):
 
 
 @_jit
-def _gain_apply(Ublk, sig, act, o, m, Kbar, y, out, t1):
+def _gain_apply(UT, sig, act, o, m, Kbar, y, out, t1):
     """out[o:o+m] = Kᵢ y with Kᵢ = ΛᵢΛᵢ^# K̄ᵢ ΛᵢΛᵢ^# (gains projected onto controllable directions)."""
-    _level_apply(Ublk, sig, act, o, m, _PROJ, y, t1)
+    _level_apply(UT, sig, act, o, m, _PROJ, y, t1)
     for a in range(m):
         s = 0.0
         for b in range(m):
@@ -705,7 +713,7 @@ def _gain_apply(Ublk, sig, act, o, m, Kbar, y, out, t1):
         out[o + a] = s
     for a in range(m):
         t1[o + a] = out[o + a]
-    _level_apply(Ublk, sig, act, o, m, _PROJ, t1, out)
+    _level_apply(UT, sig, act, o, m, _PROJ, t1, out)
 
 
 @_jit
@@ -717,6 +725,12 @@ def apply_B(J, Jsh, off, y, z):
     the same B explicitly (``srwbc_viz.control.transform.algorithm1``); the control law only ever
     needs B times a vector.
     """
+    _apply_BT(J, Jsh.T.copy(), off, y, z)
+
+
+@_jit
+def _apply_BT(J, JT, off, y, z):
+    """z = B y as in apply_B, with JT = J̄^#ᵀ (Σm, n) (contiguous rows)."""
     n = J.shape[1]
     r = off.shape[0] - 1
     acc = np.zeros(n)
@@ -728,11 +742,10 @@ def apply_B(J, Jsh, off, y, z):
             for k in range(n):
                 s -= J[o + a, k] * acc[k]
             z[o + a] = s
-        for k in range(n):
-            s = 0.0
-            for a in range(m):
-                s += Jsh[k, o + a] * z[o + a]
-            acc[k] += s
+        for a in range(m):
+            za = z[o + a]
+            for k in range(n):
+                acc[k] += JT[o + a, k] * za
 
 
 @_jit
@@ -757,6 +770,10 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     n = M.shape[0]
     r = off.shape[0] - 1
     msum = off[r]
+    # transposed copies: every level operator below reads uⱼ, J̄^# and d/dt J̄^# columns as rows
+    UT = Ublk.T.copy()
+    JT = Jsh.T.copy()
+    JdT = Jsh_dot.T.copy()
     t1 = np.empty(n)
     t2 = np.empty(n)
     t3 = np.empty(n)
@@ -770,7 +787,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
         for i in range(r - 1):
             oi = off[i]
             mi = off[i + 1] - oi
-            _level_apply(Ublk, sig, act, oi, mi, _GAMMA, fext, tm)  # J̄ᵢJ̄ᵢ^# for ΛᵢΛᵢ^#, see above
+            _level_apply(UT, sig, act, oi, mi, _GAMMA, fext, tm)  # J̄ᵢJ̄ᵢ^# for ΛᵢΛᵢ^#, see above
             for k in range(n):
                 s = 0.0
                 for a in range(mi):
@@ -802,16 +819,13 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
                 st += Jdot[o + a, k] * w_acc[k] + J[o + a, k] * wd_acc[k]
             v[o + a] = s
             Tdv[o + a] = st
-        for k in range(n):
-            s1 = 0.0
-            s2 = 0.0
-            for a in range(m):
-                s1 += Jsh[k, o + a] * v[o + a]
-                s2 += Jsh_dot[k, o + a] * v[o + a]
-            w_acc[k] += s1
-            wd_acc[k] += s2
+        for a in range(m):
+            va = v[o + a]
+            for k in range(n):
+                w_acc[k] += JT[o + a, k] * va
+                wd_acc[k] += JdT[o + a, k] * va
     Bdot_xdot = np.empty(msum)
-    apply_B(J, Jsh, off, Tdv, Bdot_xdot)
+    _apply_BT(J, JT, off, Tdv, Bdot_xdot)
     for a in range(msum):
         Bdot_xdot[a] = -Bdot_xdot[a]
 
@@ -822,18 +836,18 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
-        _gain_apply(Ublk, sig, act, o, m, Kbar, xerr, kx, tm)
-        _gain_apply(Ublk, sig, act, o, m, Dbar, xdt, dx, tm)
+        _gain_apply(UT, sig, act, o, m, Kbar, xerr, kx, tm)
+        _gain_apply(UT, sig, act, o, m, Dbar, xdt, dx, tm)
         if i == r - 1:
             break
-        _mu_apply(M, C, Jsh, Jsh_dot, o, m, xdt, tm2, t1, t2, t3)
+        _mu_apply(M, C, JT, JdT, o, m, xdt, tm2, t1, t2, t3)
         for a in range(m):
             tm[o + a] = fx[o + a] - tm2[o + a] - dx[o + a] - kx[o + a]
-        _level_apply(Ublk, sig, act, o, m, _LAMBDA_PINV, tm, xdd_ref)
+        _level_apply(UT, sig, act, o, m, _LAMBDA_PINV, tm, xdd_ref)
         for a in range(m):
             xdd_ref[o + a] += xdd_des[o + a]
     B_ref = np.empty(msum)
-    apply_B(J, Jsh, off, xdd_ref, B_ref)
+    _apply_BT(J, JT, off, xdd_ref, B_ref)
 
     # (μ v) stacked: J̄^#ᵀ (C J̄^# v + M d/dt J̄^# v); the running sums above end as J̄^# v, d/dt J̄^# v.
     _mat2_vec(C, M, w_acc, wd_acc, t1)
@@ -841,7 +855,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
     for a in range(msum):
         s = 0.0
         for k in range(n):
-            s += Jsh[k, a] * t1[k]
+            s += JT[a, k] * t1[k]
         mu_v[a] = s
 
     lam_arg = np.empty(msum)
@@ -860,13 +874,13 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
                 ma += v[o + a] - xdot[o + a]
             lam_arg[o + a] = la
             mu_arg[o + a] = ma
-        _level_apply(Ublk, sig, act, o, m, _LAMBDA, lam_arg, tm)
-        _mu_apply(M, C, Jsh, Jsh_dot, o, m, mu_arg, tm2, t1, t2, t3)
-        _level_apply(Ublk, sig, act, o, m, _GAMMA, fx, lam_arg)
+        _level_apply(UT, sig, act, o, m, _LAMBDA, lam_arg, tm)
+        _mu_apply(M, C, JT, JdT, o, m, mu_arg, tm2, t1, t2, t3)
+        _level_apply(UT, sig, act, o, m, _GAMMA, fx, lam_arg)
         for a in range(m):
             s = 0.0
             for k in range(n):
-                s += Jsh[k, o + a] * tau_ext[k]
+                s += JT[o + a, k] * tau_ext[k]
             F[o + a] = tm[o + a] + tm2[o + a] + mu_v[o + a] - kx[o + a] - dx[o + a] + lam_arg[o + a] - s
 
     # τ = g + Σᵢ J̄ᵢᵀ Fᵢ = g + L Σᵢ Vᵢ AΣ Uᵢᵀ Fᵢ
@@ -880,7 +894,7 @@ def control_law(M, C, g, J, Jdot, off, L, V, Jsh, Jsh_dot, Ublk, sig, act, dq, x
                 continue
             s = 0.0
             for a in range(m):
-                s += Ublk[o + a, o + j] * F[o + a]
+                s += UT[o + j, o + a] * F[o + a]
             s *= c
             for k in range(n):
                 wv[k] += V[k, o + j] * s
