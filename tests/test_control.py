@@ -22,6 +22,7 @@ from srwbc_viz.control import (
     closed_form_B,
     kernel,
 )
+from srwbc_viz.errors import InvalidTask
 
 ALL_ACTIVE_POSTURE = {"posture": {"max_reflected_inertia": 1e9}}
 
@@ -566,3 +567,16 @@ def test_one_call_step_equals_the_step_kernel_by_kernel(make_controller, robot, 
         assert np.array_equal(diag_a.rank, diag_b.rank)
         fractional += bool(np.any((diag_a.activation > 0) & (diag_a.activation < 1)))
     assert fractional > 50  # the fade and the motion passed through fractional activations
+
+
+def test_a_task_with_more_coordinates_than_joints_is_rejected():
+    """A 3-D task on a 2-joint arm cannot be decomposed (and the kernels' scratch is n × n): one clear error."""
+    model = pin.Model()
+    j1 = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "j1")
+    model.appendBodyToJoint(j1, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
+    j2 = model.addJoint(j1, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5])), "j2")
+    model.appendBodyToJoint(j2, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
+    model.addFrame(pin.Frame("tip", j2, pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.0])), pin.FrameType.OP_FRAME))
+    common = dict(stiffness=[100.0] * 3, damping=[20.0] * 3, max_reflected_inertia=10.0)
+    with pytest.raises(InvalidTask, match="3 coordinates, more than the robot's 2 joints"):
+        Controller(model, [TranslationTask("tip_position", "tip", **common)])

@@ -255,6 +255,8 @@ class Controller:
         slots = {f: k for k, f in enumerate(frames)}
         for t in self.tasks:
             t.bind(model, slots)
+            if t.dim > model.nv:  # the kernels' per-level scratch is n × n
+                raise InvalidTask(f"task {t.name!r} has {t.dim} coordinates, more than the robot's {model.nv} joints")
         self.n = model.nv
         self.task_names = tuple(names)
         self.kinds = tuple(t.kind for t in self.tasks)
