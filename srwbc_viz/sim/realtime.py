@@ -261,7 +261,7 @@ class _Loop:
         self.quit = False
         self.restarted = False
         self.priority = "normal"
-        self.engine.warm_up()
+        _warm_up_outside_fifo(self.engine)
         self.reset_stats()
 
     def reset_stats(self) -> None:
@@ -428,6 +428,23 @@ class _Loop:
                 time.sleep(remaining - spin)
             while time.perf_counter() < target:
                 pass
+
+
+def _warm_up_outside_fifo(engine) -> None:
+    """Engine.warm_up at normal scheduling: a compile of tens of seconds under SCHED_FIFO uses up the
+    kernel's real-time budget, which then throttles the first ticks (a lag event on a fresh install)."""
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    except (OSError, AttributeError):
+        policy = param = None
+    fifo = policy is not None and policy == getattr(os, "SCHED_FIFO", None)
+    if fifo:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    try:
+        engine.warm_up()
+    finally:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, param)
 
 
 def _raise_priority() -> str:
