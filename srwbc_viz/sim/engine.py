@@ -193,15 +193,11 @@ class Engine:
         self._zeros_m = np.zeros(self.controller.msum)
 
     def warm_up(self) -> None:
-        """Run two controller steps on a throwaway controller (and the engine's checks on copies), so that
-        numba compiles the kernels (about 30 s on a fresh install) or loads them from its cache before a
-        realtime run, not in its first tick."""
-        ctrl = Controller.from_config(self.robot.pin_model, self.scenario.controller)
-        q_ref, dq_ref, _ = self.trajectory(0.0)
-        tau, _ = ctrl.step(q_ref, dq_ref, 0.0)
-        ctrl.step(q_ref, dq_ref, self.dt)
-        data = self.world.data  # and the engine's own compiled checks, on copies
-        _step_checks(tau.copy(), self.upper_idx, np.zeros(len(self.upper_idx)), data.qvel.copy(), data.qpos.copy())
+        """Two steps, then :meth:`reset`: numba compiles (about 30 s on a fresh install) or loads from its
+        cache everything a step uses before a realtime run, not in its first tick."""
+        self.step()
+        self.step()
+        self.reset()
 
     # -------------------------------------------------------------------------------- commands
     def apply(self, cmd: C.Command) -> None:

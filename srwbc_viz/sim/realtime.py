@@ -431,8 +431,8 @@ class _Loop:
 
 
 def _warm_up_outside_fifo(engine) -> None:
-    """Engine.warm_up at normal scheduling: a compile of tens of seconds under SCHED_FIFO uses up the
-    kernel's real-time budget, which then throttles the first ticks (a lag event on a fresh install)."""
+    """Engine.warm_up at normal scheduling: a compile of tens of seconds under SCHED_FIFO would hold a
+    core against the GUI and the browser (up to the kernel's 95 % real-time budget)."""
     try:
         policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     except (OSError, AttributeError):
