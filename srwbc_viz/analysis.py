@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from srwbc_viz.control.tasks import Task, TranslationTask, task_kind
+
 __all__ = [
     "TRANSIENT",
     "comparison_metrics",
@@ -47,31 +49,21 @@ def _levels(log) -> int:
     return len(log["task_names"])
 
 
-def _kind_of(log, i: int) -> str:
-    if "task_kinds" in log:
-        return str(log["task_kinds"][i - 1])
-    return ["platform_pose", "translation", "rotation", "translation", "rotation", "posture"][i - 1]
+def _kind(log, i: int) -> type[Task]:
+    """The task class of level i (1-based): the analysis asks it for norms and units."""
+    return task_kind(str(log["task_kinds"][i - 1]))
 
 
 def error_norms(log) -> np.ndarray:
-    """(T, r) error norms per level, as defined in the module docstring."""
+    """(T, r) error norms per level, as defined in the module docstring (each task kind's norm, over the
+    coordinates that are not velocity-controlled platform joints)."""
     out = []
-    upper = _upper_body(log)
+    platform = {str(j) for j in log.get("platform_joints", ())}
     for i in range(1, _levels(log) + 1):
         e = log[f"err_{i}"]
-        kind = _kind_of(log, i)
-        if kind == "platform_pose":
-            out.append(np.linalg.norm(e[:, :2], axis=1))
-        elif kind == "posture" and e.shape[1] == len(log["joint_names"]):
-            out.append(np.linalg.norm(e[:, upper], axis=1))
-        else:
-            out.append(np.linalg.norm(e, axis=1))
+        keep = [str(c) not in platform for c in log[f"coords_{i}"]] if f"coords_{i}" in log else slice(None)
+        out.append(_kind(log, i).error_norm(e[:, keep]))
     return np.stack(out, axis=1)
-
-
-def _upper_body(log) -> np.ndarray:
-    names = [str(n) for n in log["joint_names"]]
-    return np.array([k for k, n in enumerate(names) if not n.startswith("platform")], dtype=int)
 
 
 def _intervals(mask: np.ndarray, t: np.ndarray) -> list[tuple[float, float]]:
@@ -145,19 +137,6 @@ def _phase(log, i: int, component: int | None = None) -> np.ndarray:
     return (np.abs(f).sum(axis=1) > 0) if component is None else (f[:, component] != 0)
 
 
-def _rotation_between(e_a: np.ndarray, e_b: np.ndarray) -> np.ndarray:
-    """Angle between exp(e_a) R and exp(e_b) R for rotation errors e (T, 3) against one reference R."""
-    def exp(w):
-        th = np.linalg.norm(w, axis=1)[:, None, None]
-        K = np.zeros((len(w), 3, 3))
-        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-        K = K - K.transpose(0, 2, 1)
-        th_safe = np.where(th > 1e-12, th, 1.0)
-        return (np.eye(3) + np.sin(th) / th_safe * K + (1 - np.cos(th)) / th_safe**2 * K @ K)
-    R = exp(e_a) @ exp(e_b).transpose(0, 2, 1)
-    return np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0))
-
-
 def sim2_metrics(log, reference=None) -> dict:
     """Simulation #2: desired impedance (F/K), decoupling of the right TCP, compliance of the disabled
     left hand through null-space compliance. ``reference``: the counterfactual run without the
@@ -219,7 +198,7 @@ def sim2_metrics(log, reference=None) -> dict:
             "settled_for_s": _round((len(t) - 1 - k1) * dt, 3),
         }
         if reference is not None and len(reference["t"]) == len(t):
-            effect = _rotation_between(log[f"err_{i_lrot}"], reference[f"err_{i_lrot}"])
+            effect = _kind(log, i_lrot).error_difference(log[f"err_{i_lrot}"], reference[f"err_{i_lrot}"])
             out["phase2_left_tcp_torque"].update({
                 "torque_effect_max_rad": _round(effect[tq].max()),
                 "torque_effect_median_rad": _round(np.median(effect[tq])),
@@ -300,9 +279,7 @@ def figure_fig2(log, path: Path) -> None:
 def _error_labels(log) -> list[str]:
     labels = []
     for i, name in enumerate(log["task_names"], start=1):
-        kind = _kind_of(log, i)
-        unit = {"rotation": "[rad]", "posture": "[rad]"}.get(kind, "[m]")
-        labels.append(f"{i}. {name}\n{unit}")
+        labels.append(f"{i}. {name}\n[{_kind(log, i).error_unit}]")
     return labels
 
 
@@ -335,9 +312,8 @@ def figure_fig4(log, path: Path, reference=None) -> None:
     forces = np.zeros(len(t))
     torques = np.zeros(len(t))
     for i in range(1, r):
-        kind = _kind_of(log, i)
         n = np.linalg.norm(log[f"fext_{i}"], axis=1)
-        if kind == "rotation":
+        if _kind(log, i).force_unit == "N m":
             axes[1].plot(t, n, label=str(log["task_names"][i - 1]))
             torques += n
         else:
@@ -350,9 +326,10 @@ def figure_fig4(log, path: Path, reference=None) -> None:
     for i, (ax, label) in enumerate(zip(axes[2:], _error_labels(log), strict=True)):
         ax.plot(t, norms[:, i], color="#1f4e79")
         ax.set_ylabel(label, fontsize=8)
-        if (reference is not None and _kind_of(log, i + 1) == "rotation" and len(reference["t"]) == len(t)
+        if (reference is not None and _kind(log, i + 1).force_unit == "N m" and len(reference["t"]) == len(t)
                 and np.any(log[f"fext_{i + 1}"])):
-            ax.plot(t, _rotation_between(log[f"err_{i + 1}"], reference[f"err_{i + 1}"]), "--", color="#8e44ad",
+            ax.plot(t, _kind(log, i + 1).error_difference(log[f"err_{i + 1}"], reference[f"err_{i + 1}"]), "--",
+                    color="#8e44ad",
                     label="effect of the torque")
             ax.legend(fontsize=7, loc="upper left")
         enabled = log[f"enabled_{i + 1}"].astype(int)
@@ -393,7 +370,7 @@ def figure_comparison(logs: dict[str, dict], path: Path) -> None:
     colors = {"smooth": "#1f77b4", "hard": "#d62728", "dls": "#2ca02c"}
     first = next(iter(logs.values()))
     names = [str(n) for n in first["task_names"]]
-    panels = [k for k, n in enumerate(names) if _kind_of(first, k + 1) != "posture"]
+    panels = [k for k in range(len(names)) if _kind(first, k + 1).task_space]
     fig, axes = plt.subplots(1 + len(panels), 1, figsize=(8, 2.0 * (1 + len(panels)) + 1), sharex=True)
     for mode, log in logs.items():
         t = log["t"]
@@ -437,11 +414,11 @@ def figure_sweep(rows: list[dict], path: Path) -> None:
 
 
 def rms_tcp_error(log) -> float:
-    """RMS over time (after the transient) of the TCP translation error norms (tasks of kind translation) [m]."""
+    """RMS over time (after the transient) of the TCP translation error norms (the translation tasks) [m]."""
     t = log["t"]
     after = t > TRANSIENT
     norms = error_norms(log)
-    cols = [k for k in range(norms.shape[1]) if _kind_of(log, k + 1) == "translation"]
+    cols = [k for k in range(norms.shape[1]) if issubclass(_kind(log, k + 1), TranslationTask)]
     return float(np.sqrt(np.mean(norms[after][:, cols] ** 2)))
 
 

@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 
 from srwbc_viz.config import load_controller, load_robot
-from srwbc_viz.control import Controller, kernel
+from srwbc_viz.control import TRANSITION_MODES, Controller, kernel
 from srwbc_viz.model import RobotModel
 
 __all__ = ["StealMeter", "bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
@@ -93,7 +93,7 @@ def bench_controller(steps: int = 3000) -> dict:
     robot = RobotModel(robot_cfg)
     cfg = load_controller(robot=robot_cfg)
     ctrl = Controller.from_config(robot.pin_model, cfg)
-    traj = list(moving_trajectory(robot.q_home, steps, cfg.dt))
+    traj = list(moving_trajectory(robot.q_home, steps, cfg.params.dt))
     for t, q, dq in traj[:50]:  # compile / warm caches
         ctrl.step(q, dq, t)
 
@@ -112,40 +112,37 @@ def bench_controller(steps: int = 3000) -> dict:
         key = "controller_step_us" if mode == "smooth" else f"controller_step_us_{mode}"
         result[key] = stats(samples)
         result[key]["steps_with_fading_direction"] = fractional
-    ctrl.set_transition(cfg.transition)
+    ctrl.set_transition(cfg.params.transition)
 
-    # Parts, on the same trajectory.
-    dyn = ctrl.dyn
+    # Parts, on the same trajectory: the kernels on the controller's workspace, one by one.
+    dyn, ws = ctrl.dyn, ctrl.workspace
+    w = ws.struct
+    mode = TRANSITION_MODES[cfg.params.transition]
     parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "tasks", "decomposition", "mu_derivative",
                                                       "control_law", "B_apply")}
     level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
     y = np.random.default_rng(0).standard_normal(ctrl.msum)
     z = np.zeros(ctrl.msum)
+    offsets = ws.off.copy()
     for k, (_t, q, dq) in enumerate(traj):
         parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
         t0 = time.perf_counter()
-        ctrl._fill(dyn, ctrl._J, ctrl._Jdot)
-        kernel.task_errors(ctrl._kind, ctrl._slot, ctrl.offsets, dyn.R, dyn.p, q, ctrl._qidx, ctrl._ref_vec,
-                           ctrl._ref_rot, ctrl._xerr)
+        kernel.gather_rows(w, True)
+        kernel.task_errors(w, q)
         parts["tasks"].append(time.perf_counter() - t0)
-        args = (dyn.M, ctrl._J, ctrl.offsets, ctrl._delta, ctrl._width, ctrl._mode, ctrl._L, ctrl._Linv,
-                ctrl._Jsh, ctrl._Ublk, ctrl._sig, ctrl._act, ctrl._V, ctrl._rank, ctrl._Rwarm,
-                ctrl._identity)
-        parts["decomposition"] += _time(lambda args=args: kernel.decompose(*args), 1)
+        parts["decomposition"] += _time(lambda: kernel.decompose(w, mode), 1)
         if k % 10 == 0:  # levels 1..i only: the increments are the per-level costs
             for i in range(len(ctrl.tasks) + 1):
-                off = ctrl.offsets[: i + 1] if i else np.array([0, 0], dtype=np.int64)
-                J = ctrl._J[: max(off[-1], 1)]
-                sub = (dyn.M, J, off) + args[3:]
-                level_samples[i] += _time(lambda sub=sub: kernel.decompose(*sub), 1)
-        parts["mu_derivative"] += _time(lambda k=k: kernel.differentiate_jsharp(
-            ctrl._Jsh, ctrl._Jsh_prev, ctrl._Jsh_dot, 1e-3, ctrl.params.mu_rate_limit, k > 0), 1)
-        parts["B_apply"] += _time(lambda: kernel.apply_B(ctrl._J, ctrl._Jsh, ctrl.offsets, y, z), 1)
-        law = (dyn.M, dyn.C, dyn.g, ctrl._J, ctrl._Jdot, ctrl.offsets, ctrl._L, ctrl._V, ctrl._Jsh, ctrl._Jsh_dot,
-               ctrl._Ublk, ctrl._sig, ctrl._act, dq, ctrl._xerr, ctrl._xd_des, ctrl._xdd_des, ctrl._Kbar,
-               ctrl._Dbar, ctrl._ff_on, ctrl._dyn_on, ctrl._zeros_m, ctrl._zeros_n, False, ctrl._tau, ctrl._F,
-               ctrl._xdt)
-        parts["control_law"] += _time(lambda law=law: kernel.control_law(*law), 1)
+                ws.off[:] = offsets
+                if i < len(ctrl.tasks):
+                    ws.off[i + 1:] = offsets[i]  # levels below i are empty
+                level_samples[i] += _time(lambda: kernel.decompose(w, mode), 1)
+            ws.off[:] = offsets
+            kernel.decompose(w, mode)
+        parts["mu_derivative"] += _time(lambda k=k: kernel.differentiate_jsharp(w, 1e-3, ctrl.params.mu_rate_limit,
+                                                                               k > 0), 1)
+        parts["B_apply"] += _time(lambda: kernel.apply_B(ws.J, ws.Jsh, ws.off, y, z), 1)
+        parts["control_law"] += _time(lambda dq=dq: kernel.control_law(w, dq, False), 1)
     result["dynamics_us"] = stats(parts.pop("dynamics"))
     result["breakdown_us"] = {k: stats(v)["median"] for k, v in parts.items()}
     medians = [float(np.median(s)) * 1e6 for s in level_samples]
@@ -183,13 +180,13 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
     attached in this process reading every frame like the GUI does; meanwhile a task is disabled and
     enabled again and a wrench applied and removed, so the loop also runs its fading paths."""
     from srwbc_viz.sim import commands as C
-    from srwbc_viz.sim.realtime import SimProcess
+    from srwbc_viz.sim.process import SimProcess
 
     script = [(0.15, C.SetEnabled("left_tcp_position", False)), (0.35, C.SetEnabled("left_tcp_position", True)),
               (0.55, C.ApplyWrench("bench", "right_tcp", (0.0, 0.0, 40.0))), (0.75, C.ClearWrench("bench"))]
     with SimProcess("free") as sp:
         time.sleep(2.0)  # warm up
-        sp.send("reset_stats")
+        sp.send(C.ResetStats())
         steal = StealMeter()
         start = time.perf_counter()
         frames, k = 0, 0

@@ -1,9 +1,10 @@
-"""Loading and validating the TOML configuration into frozen dataclasses (stdlib only).
+"""Parsing the TOML configuration into the validated types of :mod:`srwbc_viz.control` (and the robot's).
 
-Every value is checked when it is read. A wrong key, type, dimension, frame or joint name, or a value
-out of range raises one :class:`~srwbc_viz.errors.ConfigError` that names the file, the key and what
-is allowed, before anything is built from it. URDF link and joint names are read with ElementTree, so
-frame names are checked here too, without Pinocchio.
+The controller's parameters and task specs are validated by their own types (one validation, shared with
+the GUI and scripts); this module reads the TOML tables, rejects unknown keys, and reports any error as
+one :class:`~srwbc_viz.errors.ConfigError` that names the file, the key and what is allowed, before
+anything is built. URDF link and joint names are read with ElementTree, so frame names are checked here
+too, without Pinocchio.
 
 Relative paths inside a TOML file are relative to the directory of that file.
 """
@@ -11,26 +12,33 @@ Relative paths inside a TOML file are relative to the directory of that file.
 from __future__ import annotations
 
 import fnmatch
-import math
 import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from srwbc_viz.errors import ConfigError
+from srwbc_viz.control.params import (
+    CONTROLLER_PARAMETERS,
+    TASK_PARAMETERS,
+    ControllerParams,
+    non_negative,
+    number,
+    positive,
+    type_name,
+)
+from srwbc_viz.control.tasks import PostureTask, TaskSpec, task_kind
+from srwbc_viz.errors import ConfigError, InvalidParameter
 
 __all__ = [
-    "MU_MODES",
     "REPO_ROOT",
     "STATIC_CONFIG",
-    "TASK_KINDS",
     "TRANSITIONS",
     "ControllerConfig",
     "RobotConfig",
     "Table",
-    "TaskConfig",
     "UrdfInfo",
     "load_controller",
     "load_robot",
@@ -44,11 +52,7 @@ __all__ = [
 REPO_ROOT = Path(__file__).resolve().parents[1]
 STATIC_CONFIG = REPO_ROOT / "static_config"
 
-#: Task kinds and their dimension (None: one coordinate per joint of the task).
-TASK_KINDS: dict[str, int | None] = {"platform_pose": 3, "translation": 3, "rotation": 3, "posture": None}
-#: Transition modes: the paper's smooth activation (17), step truncation at δ, damped least squares.
-TRANSITIONS = ("smooth", "hard", "dls")
-MU_MODES = ("numeric", "exact")
+TRANSITIONS = CONTROLLER_PARAMETERS["transition"].choices
 
 _MISSING = object()
 
@@ -70,7 +74,7 @@ class Table:
 
     def __init__(self, data: Any, file: Path, key: str):
         if not isinstance(data, dict):
-            raise ConfigError(file, key or "(top level)", f"expected a table, got {_type_name(data)}")
+            raise ConfigError(file, key or "(top level)", f"expected a table, got {type_name(data)}")
         self.data, self.file, self.key = data, file, key
         self._taken: set[str] = set()
 
@@ -97,7 +101,7 @@ class Table:
     def string(self, name: str, default: Any = _MISSING, choices: tuple[str, ...] | None = None) -> str:
         value = self.raw(name, default)
         if not isinstance(value, str):
-            raise self.error(name, f"expected a string, got {_type_name(value)}")
+            raise self.error(name, f"expected a string, got {type_name(value)}")
         if choices is not None and value not in choices:
             raise self.error(name, f"{value!r} is not one of {', '.join(map(repr, choices))}")
         return value
@@ -105,41 +109,28 @@ class Table:
     def boolean(self, name: str, default: Any = _MISSING) -> bool:
         value = self.raw(name, default)
         if not isinstance(value, bool):
-            raise self.error(name, f"expected true or false, got {_type_name(value)}")
+            raise self.error(name, f"expected true or false, got {type_name(value)}")
         return value
 
     def number(self, name: str, default: Any = _MISSING, *, check: Callable[[float], bool] | None = None,
                allowed: str = "") -> float:
-        return number(self.raw(name, default), self.error, name, check, allowed)
+        value = self.raw(name, default)
+        with self.attributing():
+            return number(name, value, check, allowed)
+
+    @contextmanager
+    def attributing(self):
+        """Turn an InvalidParameter raised inside into a ConfigError on this table's file and key."""
+        try:
+            yield
+        except InvalidParameter as exc:
+            raise ConfigError(self.file, self.path(exc.key), exc.reason) from None
 
     def finish(self) -> None:
         unknown = [k for k in self.data if k not in self._taken]
         if unknown:
             allowed = ", ".join(sorted(self._taken)) or "(none)"
             raise self.error(unknown[0], f"unknown key; allowed keys here: {allowed}")
-
-
-def _type_name(value: Any) -> str:
-    return {dict: "a table", list: "an array", str: "a string", bool: "a boolean", int: "an integer",
-            float: "a number"}.get(type(value), type(value).__name__)
-
-
-def number(value: Any, error: Callable[[str, str], ConfigError], name: str,
-            check: Callable[[float], bool] | None, allowed: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise error(name, f"expected a number{f' ({allowed})' if allowed else ''}, got {_type_name(value)}")
-    value = float(value)
-    if math.isnan(value) or (check is not None and not check(value)):
-        raise error(name, f"{value:g} is out of range; allowed: {allowed}")
-    return value
-
-
-def positive(x: float) -> bool:
-    return 0.0 < x < math.inf
-
-
-def non_negative(x: float) -> bool:
-    return 0.0 <= x < math.inf
 
 
 # --------------------------------------------------------------------------------------------- URDF
@@ -251,7 +242,8 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
         kv = [kv] * len(joints)
     if not isinstance(kv, list) or len(kv) != len(joints):
         raise platform.error("servo_velocity_gain", f"expected {len(joints)} numbers (one per platform joint)")
-    kv = tuple(number(v, platform.error, "servo_velocity_gain", positive, "> 0") for v in kv)
+    with platform.attributing():
+        kv = tuple(number("servo_velocity_gain", v, positive, "> 0") for v in kv)
     kp = platform.number("servo_position_gain", 20.0, check=non_negative, allowed="≥ 0 [1/s]")
     platform.finish()
     limits = top.table("limits", {})
@@ -276,68 +268,20 @@ def _joint_values(table: Table, info: UrdfInfo, allowed: str) -> dict[str, float
 
 
 @dataclass(frozen=True)
-class TaskConfig:
-    r"""One priority level of the hierarchy.
-
-    Attributes:
-        name: Unique task name.
-        kind: One of :data:`TASK_KINDS`.
-        frame: Task frame (a URDF link) for frame tasks, None for posture.
-        joints: Posture joints (all movable joints by default), None for frame tasks.
-        stiffness: Diagonal of K̄ᵢ, one entry per task coordinate [N/m, Nm/rad].
-        damping: Diagonal of D̄ᵢ [Ns/m, Nms/rad].
-        max_reflected_inertia: Largest eigenvalue of Λᵢ the task may reflect before a direction is
-            truncated [kg for translations, kg m² for rotations]; δᵢ = 1/sqrt(max_reflected_inertia).
-        activation_width_ratio: hᵢ/δᵢ of the activation (17), 0 < ratio < 1.
-        impedance_only: Drop F_ff and F_comp^dyn (Remark 2; the paper does this for the posture level).
-        enabled: Whether the task starts enabled.
-    """
-
-    name: str
-    kind: str
-    frame: str | None
-    joints: tuple[str, ...] | None
-    stiffness: tuple[float, ...]
-    damping: tuple[float, ...]
-    max_reflected_inertia: float
-    activation_width_ratio: float
-    impedance_only: bool
-    enabled: bool
-
-    @property
-    def dim(self) -> int:
-        return len(self.stiffness)
-
-
-@dataclass(frozen=True)
 class ControllerConfig:
-    """Controller parameters and the task hierarchy, highest priority first.
+    """A controller file, parsed: the controller-wide parameters and the hierarchy, highest priority first.
 
     Attributes:
         source: The TOML file.
-        dt: Control period [s].
-        transition: "smooth" (activation (17)), "hard" (step truncation at δ) or "dls" (damped
-            least squares, a(σ) = σ²/(σ² + λ²) with λ = (1 - ratio/2)·δ).
-        disable_factor: A disabled task's δ is multiplied by this (the paper: 50).
-        fade_time: Duration of the δ ramp when a task is disabled or enabled [s].
-        null_space_compliance: Use (30) for the lowest (posture) level's external force.
-        mu_mode: "numeric" (backward difference of J̄^# with rate limiter, Remark 2) or "exact"
-            (central difference along q̇, two extra decompositions a step; for validation).
-        mu_rate_limit: Slew-rate limit of each entry of the numerical d/dt J̄^# [unit of J̄^# / s²].
-        tasks: The hierarchy.
+        params: Validated :class:`~srwbc_viz.control.params.ControllerParams`.
+        tasks: Validated :class:`~srwbc_viz.control.tasks.TaskSpec` per level.
     """
 
     source: Path
-    dt: float
-    transition: str
-    disable_factor: float
-    fade_time: float
-    null_space_compliance: bool
-    mu_mode: str
-    mu_rate_limit: float
-    tasks: tuple[TaskConfig, ...]
+    params: ControllerParams
+    tasks: tuple[TaskSpec, ...]
 
-    def task(self, name: str) -> TaskConfig:
+    def task(self, name: str) -> TaskSpec:
         for t in self.tasks:
             if t.name == name:
                 return t
@@ -347,7 +291,8 @@ class ControllerConfig:
 def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
                     robot: RobotConfig | None = None, overrides: dict | None = None,
                     overrides_file: str | Path | None = None) -> ControllerConfig:
-    """Load and validate a controller TOML file against the robot's URDF names.
+    """Parse a controller TOML file into validated parameters and task specs (names checked against the
+    robot's URDF).
 
     Args:
         path: The controller TOML.
@@ -363,20 +308,20 @@ def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
     ofile = Path(overrides_file) if overrides_file is not None else path
     top = Table(data, path, "")
     c_data = dict(top.raw("controller"))
-    c_file, c_key = path, "controller"
+    c_file = path
     if overrides.get("controller"):
         c_data.update(overrides["controller"])
         c_file = ofile
-    c = Table(c_data, c_file, c_key)
-    dt = c.number("dt", 0.001, check=lambda x: 0 < x <= 0.1, allowed="0 < dt ≤ 0.1 [s]")
-    transition = c.string("transition", "smooth", TRANSITIONS)
-    ratio = c.number("activation_width_ratio", 0.4, check=lambda x: 0 < x < 1, allowed="0 < h/δ < 1")
-    disable_factor = c.number("disable_factor", 50.0, check=lambda x: 1 < x < math.inf, allowed="> 1")
-    fade_time = c.number("fade_time", 1.0, check=non_negative, allowed="≥ 0 [s]")
-    nsc = c.boolean("null_space_compliance", False)
-    mu_mode = c.string("mu_mode", "numeric", MU_MODES)
-    mu_rate = c.number("mu_rate_limit", 20.0, check=lambda x: x > 0, allowed="> 0 [1/s²] (inf: off)")
+    c = Table(c_data, c_file, "controller")
+    values = {key: c.raw(key, None) for key in CONTROLLER_PARAMETERS}
+    values = {key: value for key, value in values.items() if value is not None}
+    ratio = c.raw("activation_width_ratio", None)  # the default of every task
     c.finish()
+    with c.attributing():
+        params = ControllerParams(**values)
+    if ratio is not None:
+        with c.attributing():
+            ratio = TASK_PARAMETERS["activation_width_ratio"].validate(ratio)
 
     raw_tasks = top.raw("task")
     if not isinstance(raw_tasks, list) or not raw_tasks:
@@ -399,71 +344,36 @@ def load_controller(path: str | Path = STATIC_CONFIG / "controller.toml",
     for k, name in enumerate(names, 1):
         if names.index(name) != k - 1:
             raise ConfigError(path, f"task[{k}].name", f"{name!r} is used twice; task names must be unique")
-    if nsc and (tasks[-1].kind != "posture" or tasks[-1].dim != len(robot.joint_names)):
+    last = tasks[-1]
+    full_posture = issubclass(last.kind_class, PostureTask) and last.dim == len(robot.joint_names)
+    if params.null_space_compliance and not full_posture:
         raise ConfigError(c_file, "controller.null_space_compliance",
                           "needs an n-DOF posture task on the lowest level (Section IV-C); "
-                          f"the last task is {tasks[-1].name!r} ({tasks[-1].kind}, m = {tasks[-1].dim})")
+                          f"the last task is {last.name!r} ({last.kind}, m = {last.dim})")
     top.finish()
-    return ControllerConfig(path, dt, transition, disable_factor, fade_time, nsc, mu_mode, mu_rate, tasks)
+    return ControllerConfig(path, params, tasks)
 
 
-def _load_task(t: Table, robot: RobotConfig, default_ratio: float) -> TaskConfig:
+#: Keys every [[task]] table has (the kind's own keys come from its class: ``Task.options``).
+_TASK_KEYS = ("name", "kind", "stiffness", "damping", "max_reflected_inertia", "activation_width_ratio",
+              "impedance_only", "enabled")
+
+
+def _load_task(t: Table, robot: RobotConfig, default_ratio: float | None) -> TaskSpec:
     info = robot.urdf_info
-    name = t.string("name")
-    kind = t.string("kind", choices=tuple(TASK_KINDS))
-    frame: str | None = None
-    joints: tuple[str, ...] | None = None
-    if kind == "posture":
-        joint_list = t.raw("joints", list(info.joints))
-        if not isinstance(joint_list, list) or not joint_list:
-            raise t.error("joints", "expected a non-empty array of joint names")
-        for j in joint_list:
-            if j not in info.joints:
-                raise t.error("joints", f"{j!r} is not a movable joint; joints: {', '.join(info.joints)}")
-        if len(set(joint_list)) != len(joint_list):
-            raise t.error("joints", "a joint is listed twice")
-        joints = tuple(joint_list)
-        dim = len(joints)
-    else:
-        frame = t.string("frame")
-        if frame not in info.links:
-            raise t.error("frame", f"{frame!r} is not a link of {robot.urdf.name}; links: {', '.join(info.links)}")
-        dim = TASK_KINDS[kind]
-        assert dim is not None
-    stiffness = _gains(t, "stiffness", dim, joints, "≥ 0 [N/m or Nm/rad]")
-    damping = _gains(t, "damping", dim, joints, "≥ 0 [Ns/m or Nms/rad]")
-    max_refl = t.number("max_reflected_inertia", check=positive,
-                        allowed="> 0 [kg for translations, kg m² for rotations]")
-    ratio = t.number("activation_width_ratio", default_ratio, check=lambda x: 0 < x < 1, allowed="0 < h/δ < 1")
-    impedance_only = t.boolean("impedance_only", False)
-    enabled = t.boolean("enabled", True)
+    with t.attributing():
+        name = t.string("name")
+        kind_cls = task_kind(t.string("kind"))
+    fields = {key: t.raw(key, None) for key in _TASK_KEYS[2:]}
+    for key in ("stiffness", "damping", "max_reflected_inertia"):
+        if fields[key] is None:
+            raise t.error(key, "missing (required)")
+    if fields["activation_width_ratio"] is None and default_ratio is not None:
+        fields["activation_width_ratio"] = default_ratio
+    fields = {key: value for key, value in fields.items() if value is not None}
+    options = {key: t.raw(key, None) for key in kind_cls.options}
+    options = {key: value for key, value in options.items() if value is not None}
     t.finish()
-    return TaskConfig(name, kind, frame, joints, stiffness, damping, max_refl, ratio, impedance_only, enabled)
-
-
-def _gains(t: Table, key: str, dim: int, joints: tuple[str, ...] | None, allowed: str) -> tuple[float, ...]:
-    """A gain: one number for all coordinates, an array of ``dim`` numbers, or (posture) a table
-    ``{default = ..., <joint> = ...}``."""
-    value = t.raw(key)
-    if isinstance(value, dict):
-        if joints is None:
-            raise t.error(key, f"a table of per-joint values is only allowed for posture tasks; give {dim} numbers")
-        sub = Table(value, t.file, t.path(key))
-        default = sub.number("default", math.nan, allowed=allowed) if sub.has("default") else None
-        per_joint: dict[str, float] = {}
-        for j in [k for k in value if k != "default"]:
-            if j not in joints:
-                raise sub.error(j, f"not a joint of this posture task; joints: {', '.join(joints)}")
-            per_joint[j] = sub.number(j, check=non_negative, allowed=allowed)
-        sub.finish()
-        if default is not None and not non_negative(default):
-            raise sub.error("default", f"{default:g} is out of range; allowed: {allowed}")
-        missing = [j for j in joints if j not in per_joint]
-        if missing and default is None:
-            raise sub.error("default", f"missing: joints {', '.join(missing)} have no value and there is no default")
-        return tuple(per_joint.get(j, default) for j in joints)  # type: ignore[misc]
-    if isinstance(value, list):
-        if len(value) != dim:
-            raise t.error(key, f"expected {dim} numbers (one per task coordinate), got {len(value)}")
-        return tuple(number(v, lambda _n, r: t.error(key, r), key, non_negative, allowed) for v in value)
-    return (number(value, t.error, key, non_negative, allowed),) * dim
+    with t.attributing():
+        options = kind_cls.resolve_options(options, info.links, tuple(info.joints))
+        return TaskSpec(name, kind_cls.kind, options=options, **fields)

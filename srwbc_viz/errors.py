@@ -27,3 +27,27 @@ class ConfigError(SrwbcError):
 
 class InvalidTask(SrwbcError):
     """A task definition does not fit the robot model (unknown frame or joint, wrong dimension)."""
+
+
+class InvalidParameter(SrwbcError):
+    """A parameter value is not allowed: names the key, says why and what is allowed.
+
+    Raised by the validated types of :mod:`srwbc_viz.control` (one validation for a value from a TOML
+    file, a GUI widget or a script); the loaders add the file (:class:`ConfigError`), the engine turns it
+    into a rejected command.
+
+    Attributes:
+        key: The parameter, e.g. ``max_reflected_inertia`` or ``stiffness.nose``.
+        reason: What is wrong and what would be accepted.
+        context: Whose parameter it is, e.g. ``task 'right_tcp_position'`` (may be empty).
+    """
+
+    def __init__(self, key: str, reason: str, context: str = ""):
+        self.key = key
+        self.reason = reason
+        self.context = context
+        super().__init__(f"{context}: {key}: {reason}" if context else f"{key}: {reason}")
+
+    def within(self, context: str, prefix: str = "") -> InvalidParameter:
+        """The same error attributed to ``context``, its key under ``prefix`` (e.g. ``stiffness``)."""
+        return InvalidParameter(f"{prefix}.{self.key}" if prefix else self.key, self.reason, context)

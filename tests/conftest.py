@@ -32,19 +32,15 @@ def controller_config(robot_config):
 def make_controller(robot, controller_config):
     """Controller from the default config with overrides.
 
-    ``tasks={name: {field: value}}`` replaces TaskConfig fields, other keywords replace
-    ControllerConfig fields.
+    ``tasks={name: {field: value}}`` replaces TaskSpec fields, other keywords replace
+    ControllerParams fields.
     """
 
     def make(tasks: dict | None = None, **controller_fields) -> Controller:
         cfg = controller_config
-        new_tasks = []
-        for t in cfg.tasks:
-            changes = (tasks or {}).get(t.name, {})
-            if "stiffness" in changes and np.isscalar(changes["stiffness"]):
-                changes = {**changes, "stiffness": (changes["stiffness"],) * t.dim}
-            new_tasks.append(dataclasses.replace(t, **changes))
-        cfg = dataclasses.replace(cfg, tasks=tuple(new_tasks), **controller_fields)
+        new_tasks = [dataclasses.replace(t, **(tasks or {}).get(t.name, {})) for t in cfg.tasks]
+        params = dataclasses.replace(cfg.params, **controller_fields)
+        cfg = dataclasses.replace(cfg, tasks=tuple(new_tasks), params=params)
         return Controller.from_config(robot.pin_model, cfg)
 
     return make

@@ -40,8 +40,9 @@ import viser.transforms as vtf  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from srwbc_viz.sim import commands as C  # noqa: E402
-from srwbc_viz.sim.realtime import STATUS_RUNNING  # noqa: E402
-from srwbc_viz.viz.app import PUSH_STIFFNESS, App  # noqa: E402
+from srwbc_viz.sim.telemetry import STATUS_RUNNING  # noqa: E402
+from srwbc_viz.viz.app import App  # noqa: E402
+from srwbc_viz.viz.gizmos import PUSH_GIZMO_SCALE, PUSH_STIFFNESS  # noqa: E402
 
 ARTIFACTS = Path(__file__).parent / "artifacts"
 VIEWPORT = {"width": 960, "height": 640}  # SwiftShader: every pixel costs CPU
@@ -49,7 +50,6 @@ BROWSER_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 STEP_TIMEOUT = 20.0        # [s] per engine-side wait (slow, noisy machine)
 PAGE_TIMEOUT_MS = 60_000   # per Playwright action / page load (SwiftShader)
-PUSH_GIZMO_SCALE = 0.18    # [m] size of a push gizmo (app._make_push_gizmo)
 TASK = "left_tcp_position"  # the level whose widgets the panel tests operate
 
 
@@ -81,7 +81,7 @@ def describe(frame: np.ndarray | None) -> str:
     wrenches = {frame["wrench_id"][k].decode(): np.round(frame["wrench_force"][k], 2).tolist() for k in active}
     return (f"t={frame['t']:.2f} status={int(frame['status'])} enabled={frame['enabled'].tolist()} "
             f"act_mean={np.round(frame['act_mean'], 4).tolist()} max_refl_setting={frame['max_refl_setting'].tolist()} "
-            f"frame_pos={np.round(frame['frame_pos'], 4).tolist()} wrenches={wrenches}")
+            f"anchor_pos={np.round(frame['anchor_pos'], 4).tolist()} wrenches={wrenches}")
 
 
 def wait_for(app: App, predicate, what: str, timeout: float = STEP_TIMEOUT) -> np.ndarray:
@@ -112,8 +112,8 @@ def wait_until(condition, what: str, timeout: float = STEP_TIMEOUT):
 
 
 def task_slice(app: App, task: str) -> slice:
-    i = app.sim.info["tasks"].index(task)
-    off = app.sim.info["offsets"]
+    i = app.sim.info.task_names.index(task)
+    off = app.sim.info.offsets
     return slice(off[i], off[i + 1])
 
 
@@ -187,7 +187,7 @@ def open_gui(context, app: App, page=None) -> Gui:
     page.locator("canvas[data-engine]").wait_for(state="visible")
     new = wait_until(lambda: set(app.server.get_clients()) - before, "the page connects as a client", 60)
     (client_id,) = new
-    gui = Gui(page, client_id, tuple(app.sim.info["tasks"]))
+    gui = Gui(page, client_id, tuple(app.sim.info.task_names))
     wait_until(lambda: re.search(r"t = [\d.]+ s", gui.status()), "the status line is filled in", 60)
     # two animation frames: the first render of the scene (shader compilation in SwiftShader) is done
     page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(done)))")
@@ -272,20 +272,18 @@ def clean(app):
     enabled = frame["enabled"].copy()
     settings = frame["max_refl_setting"].copy()
     yield
-    for name, on, value in zip(app.sim.info["tasks"], enabled, settings, strict=True):
+    for name, on, value in zip(app.sim.info.task_names, enabled, settings, strict=True):
         app.sim.send(C.SetEnabled(name, bool(on)))
         app.sim.send(C.SetThreshold(name, float(value)))
     app.sim.send(C.ClearWrench(None))
-    for slider in app.wrench_sliders:  # (a server-side assignment sends no command)
-        slider.value = 0.0
-    app._slider_wrench.clear()
+    app.push.reset()  # (a server-side assignment sends no command)
     wait_for(app, lambda f: not f["wrench_active"].any() and np.array_equal(f["enabled"], enabled)
              and np.array_equal(f["max_refl_setting"], settings), "the state restored after the test")
 
 
 def level_is(app: App, task: str, on: bool):
     """Predicate: ``task`` enabled (all activations exactly 1) or disabled (all exactly 0)."""
-    i, s = app.sim.info["tasks"].index(task), task_slice(app, task)
+    i, s = app.sim.info.task_names.index(task), task_slice(app, task)
     return lambda f: f["enabled"][i] == int(on) and np.all(f["act"][s] == float(on))
 
 
@@ -317,7 +315,7 @@ def test_page_loads_and_canvas_renders_the_robot(app, gui):
     box = _canvas_box(gui)
     assert box["width"] >= 0.9 * VIEWPORT["width"] and box["height"] >= 0.9 * VIEWPORT["height"]
     ARTIFACTS.mkdir(exist_ok=True)
-    robot_nodes = [h for h, *_ in app.scene._groups] + [h for h, *_ in app.scene._meshes]
+    robot_nodes = app.scene.robot_nodes
     assert robot_nodes
     shown = _screenshot(gui, ARTIFACTS / "gui.png")
     canvas = shown[: int(box["height"]), : int(box["width"])]
@@ -347,7 +345,7 @@ def test_enable_checkbox_and_threshold_slider_drive_the_engine(app, gui, clean):
     0); clicking it again brings them back to 1. Dragging the level's threshold slider with the
     mouse moves the engine's max_refl_setting in the dragged direction, to the value the slider
     shows; typing the old value in the number field restores it."""
-    i = app.sim.info["tasks"].index(TASK)
+    i = app.sim.info.task_names.index(TASK)
     gui.tab("Tasks")
     folder = gui.level(TASK)
     checkbox = folder.get_by_label("enabled", exact=True)
@@ -392,14 +390,14 @@ def test_push_sliders_apply_a_wrench_and_clear_wrench_removes_it(app, gui, clean
     """Choosing right_tcp as interaction point and dragging "Fz [N]" to a positive value makes the
     engine apply exactly that upward force at the right TCP, which rises (by more than 5 mm);
     "Clear wrench" removes the wrench, zeroes the slider and the TCP returns to within 2 mm."""
-    k = list(app.sim.info["frames"]).index("right_tcp")
+    k = app.sim.info.anchors.index("right_tcp")
     gui.tab("Push")
     point = gui.page.get_by_role("combobox", name="Interaction point")
     point.click()
     gui.page.get_by_role("option", name="right_tcp", exact=True).click()
-    wait_until(lambda: point.input_value() == "right_tcp" and app.wrench_point.value == "right_tcp",
+    wait_until(lambda: point.input_value() == "right_tcp" and app.push.point.value == "right_tcp",
                "right_tcp chosen")
-    z0 = float(latest(app)["frame_pos"][k][2])
+    z0 = float(latest(app)["anchor_pos"][k][2])
 
     thumb, _ = gui.slider(gui.page, "Fz [N]")
     assert float(thumb.get_attribute("aria-valuenow")) == 0.0
@@ -415,27 +413,27 @@ def test_push_sliders_apply_a_wrench_and_clear_wrench_removes_it(app, gui, clean
     slot = active_wrench(frame, "sliders:right_tcp")
     assert frame["wrench_force"][slot][2] >= 20
     assert np.array_equal(frame["wrench_torque"][slot], [0.0, 0.0, 0.0])
-    assert np.linalg.norm(frame["wrench_pos"][slot] - frame["frame_pos"][k]) < 0.02, "wrench not at the TCP"
-    wait_for(app, lambda f: f["frame_pos"][k][2] > z0 + 0.005, "the right TCP rising by > 5 mm")
+    assert np.linalg.norm(frame["wrench_pos"][slot] - frame["anchor_pos"][k]) < 0.02, "wrench not at the TCP"
+    wait_for(app, lambda f: f["anchor_pos"][k][2] > z0 + 0.005, "the right TCP rising by > 5 mm")
 
     gui.page.get_by_role("button", name="Clear wrench", exact=True).click()
     wait_for(app, lambda f: active_wrench(f, "sliders:right_tcp") is None, "the slider wrench removed")
     wait_until(lambda: float(thumb.get_attribute("aria-valuenow")) == 0.0, "Fz slider back at 0")
-    wait_for(app, lambda f: abs(f["frame_pos"][k][2] - z0) < 0.002, "the right TCP back where it was")
+    wait_for(app, lambda f: abs(f["anchor_pos"][k][2] - z0) < 0.002, "the right TCP back where it was")
 
 
 def _press_gizmo_axis(app: App, gui: Gui, frame_name: str, axis: int, pixels: float, attempts: int = 3):
     """Put the camera near ``frame_name``, press the mouse on its push gizmo's ``axis`` arrow and drag
     ``pixels`` along the arrow's screen direction, keeping the button down. Returns the frame before
     the press. Retries with a fresh camera if the press missed the arrow (the camera orbits then)."""
-    k = list(app.sim.info["frames"]).index(frame_name)
+    k = app.sim.info.anchors.index(frame_name)
     wrench_id = f"drag:{frame_name}"
     mouse = gui.page.mouse
     for attempt in range(attempts):
-        p = latest(app)["frame_pos"][k].copy()
+        p = latest(app)["anchor_pos"][k].copy()
         set_camera(app, gui, p + np.array([0.7, -0.45, 0.12]) * (1 + 0.1 * attempt), p)
         start = latest(app)
-        p = start["frame_pos"][k]
+        p = start["anchor_pos"][k]
         e = np.eye(3)[axis]
         grab = project(app, gui, p + 0.6 * PUSH_GIZMO_SCALE * e)  # on the arrow's shaft
         tip = project(app, gui, p + 1.0 * PUSH_GIZMO_SCALE * e)
@@ -460,10 +458,10 @@ def test_dragging_a_tcp_gizmo_applies_a_spring_wrench(app, gui, clean):
     """Pressing the mouse on the right TCP push gizmo's z arrow and dragging it upwards makes the
     engine apply the spring wrench drag:right_tcp pulling up, of stiffness × (gizmo − TCP), and the
     TCP rises towards the gizmo; releasing the mouse removes the wrench and the TCP returns."""
-    k = list(app.sim.info["frames"]).index("right_tcp")
+    k = app.sim.info.anchors.index("right_tcp")
     gui.tab("Simulation")
     start = _press_gizmo_axis(app, gui, "right_tcp", axis=2, pixels=60)
-    z0 = float(start["frame_pos"][k][2])
+    z0 = float(start["anchor_pos"][k][2])
     try:
         def pulled_up(f) -> bool:
             slot = active_wrench(f, "drag:right_tcp")
@@ -473,24 +471,24 @@ def test_dragging_a_tcp_gizmo_applies_a_spring_wrench(app, gui, clean):
             return force[2] > 5.0 and np.linalg.norm(force[:2]) < 0.2 * force[2]
 
         wait_for(app, pulled_up, "drag:right_tcp pulling along +z")
-        wait_for(app, lambda f: f["frame_pos"][k][2] > z0 + 0.005 and pulled_up(f),
+        wait_for(app, lambda f: f["anchor_pos"][k][2] > z0 + 0.005 and pulled_up(f),
                  "the right TCP rising by > 5 mm while held")
         def gizmo() -> np.ndarray:  # where the browser has dragged the gizmo to (as the server knows it)
-            return np.asarray(app._push_gizmos["right_tcp"].position)
+            return np.asarray(app.gizmos.push_gizmo("right_tcp").position)
 
         def spring_to_gizmo(f) -> bool:  # at rest (no damping force): stiffness × (gizmo − TCP)
             slot = active_wrench(f, "drag:right_tcp")
             return slot is not None and bool(
-                np.linalg.norm(f["wrench_force"][slot] / PUSH_STIFFNESS - (gizmo() - f["frame_pos"][k])) < 0.005)
+                np.linalg.norm(f["wrench_force"][slot] / PUSH_STIFFNESS - (gizmo() - f["anchor_pos"][k])) < 0.005)
 
         frame = wait_for(app, spring_to_gizmo, "the spring force stiffness × (gizmo − TCP)")
         top = gizmo()[2]
         assert top > z0 + 0.02, f"the gizmo did not move up: {top - z0:+.3f} m"
-        assert z0 + 0.005 < frame["frame_pos"][k][2] < top, "the TCP is not between its start and the gizmo"
+        assert z0 + 0.005 < frame["anchor_pos"][k][2] < top, "the TCP is not between its start and the gizmo"
     finally:
         gui.page.mouse.up()
     wait_for(app, lambda f: active_wrench(f, "drag:right_tcp") is None, "drag:right_tcp removed on release")
-    wait_for(app, lambda f: abs(f["frame_pos"][k][2] - z0) < 0.003, "the right TCP back where it was")
+    wait_for(app, lambda f: abs(f["anchor_pos"][k][2] - z0) < 0.003, "the right TCP back where it was")
 
 
 def test_two_clients_act_and_one_leaves(app, context, gui, clean):
@@ -499,7 +497,7 @@ def test_two_clients_act_and_one_leaves(app, context, gui, clean):
     right TCP gizmo: the engine drops that drag wrench (no spring left behind), the server lists one
     client, and the remaining page keeps working (status line advancing, its checkbox still drives
     the engine, its gizmo can still be dragged)."""
-    k = list(app.sim.info["frames"]).index("right_tcp")
+    k = app.sim.info.anchors.index("right_tcp")
     other = open_gui(context, app)
     try:
         wait_until(lambda: len(app.server.get_clients()) == 2, "two clients")
@@ -517,15 +515,15 @@ def test_two_clients_act_and_one_leaves(app, context, gui, clean):
         _shows(box_b, True, "page 2 shows the level enabled")
 
         start = _press_gizmo_axis(app, other, "right_tcp", axis=2, pixels=60)
-        z0 = float(start["frame_pos"][k][2])
-        wait_for(app, lambda f: f["frame_pos"][k][2] > z0 + 0.005, "the right TCP pulled up from page 2")
+        z0 = float(start["anchor_pos"][k][2])
+        wait_for(app, lambda f: f["anchor_pos"][k][2] > z0 + 0.005, "the right TCP pulled up from page 2")
     finally:
         other.page.close()  # with the mouse button still down
     wait_until(lambda: list(app.server.get_clients()) == [gui.client_id], "only page 1 left as a client")
     wait_for(app, lambda f: active_wrench(f, "drag:right_tcp") is None, "drag:right_tcp dropped with page 2")
-    frame = wait_for(app, lambda f: abs(f["frame_pos"][k][2] - z0) < 0.003, "the right TCP back where it was")
+    frame = wait_for(app, lambda f: abs(f["anchor_pos"][k][2] - z0) < 0.003, "the right TCP back where it was")
     assert frame["status"] == STATUS_RUNNING
-    wait_until(lambda: np.linalg.norm(app._push_gizmos["right_tcp"].position - latest(app)["frame_pos"][k])
+    wait_until(lambda: np.linalg.norm(app.gizmos.push_gizmo("right_tcp").position - latest(app)["anchor_pos"][k])
                < 0.01, "the push gizmo following the TCP again")
 
     wait_until(lambda: "clients 1" in gui.status(), "page 1's status line shows 1 client")

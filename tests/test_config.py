@@ -67,7 +67,7 @@ def test_controller_config_errors_name_file_key_and_allowed(tmp_path, what, chan
     assert old in CONTROLLER
     if key is None:  # a valid change: null-space compliance with the posture task last is accepted
         cfg = load_controller(_write(tmp_path, "c.toml", CONTROLLER.replace(old, new, 1)), robot)
-        assert cfg.null_space_compliance
+        assert cfg.params.null_space_compliance
         text = CONTROLLER.replace(old, new, 1)
         text = text[: text.index('[[task]]\nname = "posture"')]
         key, allowed = "controller.null_space_compliance", "posture task on the lowest level"

@@ -292,12 +292,12 @@ def test_numerical_jsharp_derivative(make_controller, robot):
     dq = np.linspace(-0.3, 0.3, robot.n)
     q = robot.q_home.copy()
     ctrl.step(q, dq, 0.0)
-    assert np.all(ctrl._Jsh_dot == 0.0)
+    assert np.all(ctrl.jsharp_derivative == 0.0)
     dt = 1e-3
     for k in range(1, 40):
         ctrl.step(q + k * dt * dq, dq, k * dt)
     exact = ctrl.jsharp_derivative_exact(q + 39 * dt * dq, dq)
-    numeric = ctrl._Jsh_dot
+    numeric = ctrl.jsharp_derivative
     assert np.linalg.norm(numeric - exact) < 0.02 * np.linalg.norm(exact)
 
 
@@ -310,10 +310,10 @@ def test_rate_limiter_bounds_derivative_kicks(make_controller, robot):
     dq = np.zeros(robot.n)
     ctrl.step(q, dq, 0.0)
     ctrl.step(q, dq, 0.001)
-    before = ctrl._Jsh_dot.copy()
+    before = ctrl.jsharp_derivative
     ctrl.set_transition("hard")
     ctrl.step(q, dq, 0.002)
-    assert np.abs(ctrl._Jsh_dot - before).max() <= 50.0 * 0.001 + 1e-12
+    assert np.abs(ctrl.jsharp_derivative - before).max() <= 50.0 * 0.001 + 1e-12
 
 
 # ------------------------------------------------------------------------ closed loop (25)–(29)
@@ -345,19 +345,23 @@ def _closed_loop_residuals(ctrl: Controller, q, dq, rng, nsc: bool):
     d = ctrl.decomposition()
     C, M = ctrl.dyn.C, ctrl.dyn.M
     ddq = pin.aba(model, data, q, dq, tau + tau_ext)
+    J_all, Jd_all = ctrl.task_jacobians()
+    xd_des, xdd_des = ctrl.desired_task_motion()
+    Kbar, Dbar = ctrl.stacked_gains()
+    Jsh_dot = ctrl.jsharp_derivative
     out = []
     for i in range(r):
         s = slice(off[i], off[i + 1])
-        J, Jd = ctrl._J[s], ctrl._Jdot[s]
-        xdd_err = J @ ddq + Jd @ dq - ctrl._xdd_des[s]
-        xd_err = J @ dq - ctrl._xd_des[s]
+        J, Jd = J_all[s], Jd_all[s]
+        xdd_err = J @ ddq + Jd @ dq - xdd_des[s]
+        xd_err = J @ dq - xd_des[s]
         x_err = diag.error[s]
         Lam, Lp = d.Lambda(i), d.Lambda_pinv(i)
         Pi = Lam @ Lp
         Js = d.Jsharp(i)
-        mu = Js.T @ (C @ Js + M @ ctrl._Jsh_dot[:, s])
-        K = Pi @ ctrl._Kbar[s, s] @ Pi
-        D = Pi @ ctrl._Dbar[s, s] @ Pi
+        mu = Js.T @ (C @ Js + M @ Jsh_dot[:, s])
+        K = Pi @ Kbar[s, s] @ Pi
+        D = Pi @ Dbar[s, s] @ Pi
         F = f_ext[s]
         if nsc and i == r - 1:
             F = tau_ext - sum(J0[off[j]:off[j + 1]].T @ d.Lambda(j) @ d.Lambda_pinv(j) @ f_ext[off[j]:off[j + 1]]
@@ -438,7 +442,7 @@ def test_disable_fades_activation_and_enable_restores_it(make_controller, robot)
     # no jump: each direction passes through the fade zone over many control steps
     assert np.all(((trace > 0.0) & (trace < 1.0)).sum(axis=0) >= 20)
     assert np.abs(np.diff(trace, axis=0)).max() < 0.1
-    assert ctrl.step(q, dq, 0.7).diagnostics.threshold[i] == pytest.approx(50 * ctrl.tasks[i].threshold)
+    assert ctrl.step(q, dq, 0.7).diagnostics.threshold[i] == pytest.approx(50 / ctrl.max_reflected_inertia(i) ** 0.5)
     ctrl.set_enabled(i, True)
     trace = np.array([ctrl.step(q, dq, 0.7 + k * 1e-3).diagnostics.activation[s].copy() for k in range(1, 700)])
     assert np.all(trace[-1] == 1.0) and np.all(np.diff(trace, axis=0) >= -1e-12)
@@ -526,7 +530,7 @@ def test_fused_task_errors_equal_the_task_methods(make_controller, random_states
         _tau, diag = ctrl.step(q, dq, 0.0)
         for i, task in enumerate(ctrl.tasks):
             out = np.zeros(task.dim)
-            task.error(ctrl.dyn, q, out)
+            task.error(ctrl.dyn, q, ctrl.reference(i).position, out)
             assert np.allclose(diag.error[ctrl.offsets[i]:ctrl.offsets[i + 1]], out, atol=1e-12), task.name
 
 
@@ -547,7 +551,7 @@ def test_one_call_step_equals_the_step_kernel_by_kernel(make_controller, robot, 
     """kernel.step (one compiled call, used for built-in tasks) gives what the kernels called one by one
     give (the path for hierarchies with custom tasks), through a fade, with external forces and torques."""
     fused, parts = make_controller(null_space_compliance=nsc), make_controller(null_space_compliance=nsc)
-    parts._fusable = False
+    parts.fused = False
     rng = np.random.default_rng(12)
     q0, n = robot.q_home, robot.n
     fractional = 0

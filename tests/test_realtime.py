@@ -12,7 +12,8 @@ import pytest
 
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.sim import commands as C
-from srwbc_viz.sim.realtime import STATUS_DIVERGED, STATUS_PAUSED, STATUS_RUNNING, SimProcess
+from srwbc_viz.sim.process import SimProcess
+from srwbc_viz.sim.telemetry import STATUS_DIVERGED, STATUS_PAUSED, STATUS_RUNNING
 
 
 @pytest.fixture(scope="module")
@@ -45,16 +46,19 @@ def test_loop_runs_in_realtime_and_publishes_telemetry_at_60_hz_or_more(sim):
 
 
 def test_commands_are_acknowledged_or_rejected_without_effect(sim):
-    ok, reason = sim.request(C.SetThreshold("left_tcp_position", 30.0))
+    ack = sim.request(C.SetThreshold("left_tcp_position", 30.0))
+    ok, reason = ack.ok, ack.reason
     assert ok and reason == ""
     wait_for(sim, lambda f: f["max_refl_setting"][3] == 30.0)
-    ok, reason = sim.request(C.SetThreshold("left_tcp_position", -5.0))
+    ack = sim.request(C.SetThreshold("left_tcp_position", -5.0))
+    ok, reason = ack.ok, ack.reason
     assert not ok and "> 0" in reason
-    ok, reason = sim.request(C.SetSpeed(100.0))
+    ack = sim.request(C.SetSpeed(100.0))
+    ok, reason = ack.ok, ack.reason
     assert not ok and "speed" in reason
     time.sleep(0.1)
     assert sim.latest()["max_refl_setting"][3] == 30.0
-    assert sim.request(C.SetThreshold("left_tcp_position", 25.0))[0]
+    assert sim.request(C.SetThreshold("left_tcp_position", 25.0)).ok
 
 
 def test_disable_and_enable_fade_activations_in_telemetry(sim):
@@ -86,13 +90,14 @@ def test_pause_single_step_resume_and_speed(sim):
 
 
 def test_wrench_shows_in_telemetry_and_moves_the_tcp(sim):
-    p0 = wait_for(sim, lambda f: True)["frame_pos"][1].copy()  # frames: platform, right_tcp, left_tcp
+    k = sim.info.anchors.index("right_tcp")
+    p0 = wait_for(sim, lambda f: True)["anchor_pos"][k].copy()
     sim.request(C.ApplyWrench("t", "right_tcp", force=(0.0, 0.0, 40.0)))
-    frame = wait_for(sim, lambda f: f["wrench_active"][0] == 1 and f["frame_pos"][1][2] - p0[2] > 0.035)
+    frame = wait_for(sim, lambda f: f["wrench_active"][0] == 1 and f["anchor_pos"][k][2] - p0[2] > 0.035)
     assert frame["wrench_force"][0] == pytest.approx([0.0, 0.0, 40.0])
     assert frame["wrench_id"][0] == b"t"
     sim.request(C.ClearWrench("t"))
-    wait_for(sim, lambda f: f["wrench_active"][0] == 0 and abs(f["frame_pos"][1][2] - p0[2]) < 1e-3)
+    wait_for(sim, lambda f: f["wrench_active"][0] == 0 and abs(f["anchor_pos"][k][2] - p0[2]) < 1e-3)
 
 
 def test_divergence_pauses_with_a_message_and_reset_recovers(sim):
@@ -100,7 +105,8 @@ def test_divergence_pauses_with_a_message_and_reset_recovers(sim):
     frame = wait_for(sim, lambda f: f["status"] == STATUS_DIVERGED)
     assert b"beyond the limit" in frame["message"] or b"non-finite" in frame["message"]
     assert sim.alive
-    ok, reason = sim.request(C.Resume())
+    ack = sim.request(C.Resume())
+    ok, reason = ack.ok, ack.reason
     assert not ok and "reset" in reason
     sim.request(C.Reset())
     sim.request(C.Resume())
@@ -120,15 +126,16 @@ def test_reset_while_running_restarts_time_and_telemetry(sim):
 
 
 def test_load_scenario_replaces_the_telemetry(sim):
-    generation = sim.info["generation"]
+    generation = sim.info.generation
     wait_for(sim, lambda f: f["t"] > 1.0)
-    assert sim.request(C.LoadScenario("free"))[0]
+    assert sim.request(C.LoadScenario("free")).ok
     # the new block is announced before the ack, so it is already in place here
-    assert sim.info["generation"] == generation + 1
+    assert sim.info.generation == generation + 1
     frame = wait_for(sim, lambda f: True, timeout=5.0)
     assert frame["t"] < 0.5  # the new scenario starts from 0 and publishes at once
     wait_for(sim, lambda f: f["t"] > frame["t"] + 0.2)
-    ok, reason = sim.request(C.LoadScenario("no_such_scenario"))
+    ack = sim.request(C.LoadScenario("no_such_scenario"))
+    ok, reason = ack.ok, ack.reason
     assert not ok and "no scenario" in reason
 
 
@@ -147,11 +154,11 @@ def test_parent_detects_a_dead_loop_process():
 
 
 def test_telemetry_frame_holds_the_engines_per_level_summaries():
-    """fill_frame's per-level error norms and mean activations are those of the step's diagnostics
+    """A packed frame's per-level error norms and mean activations are those of the step's diagnostics
     (checked in a fade, where the activations differ between directions)."""
     from srwbc_viz.sim.engine import Engine
-    from srwbc_viz.sim.realtime import Telemetry, TelemetryLayout, _frame_names, fill_frame
     from srwbc_viz.sim.scenario import load_scenario
+    from srwbc_viz.sim.telemetry import Telemetry, TelemetryLayout, pack
 
     engine = Engine(load_scenario("free"))
     engine.apply(C.ApplyWrench("w", "left_tcp", (0.0, 30.0, 0.0)))
@@ -161,7 +168,7 @@ def test_telemetry_frame_holds_the_engines_per_level_summaries():
     telemetry = Telemetry(TelemetryLayout.of(engine), create=True)
     try:
         rec = telemetry.begin()
-        fill_frame(rec, engine, _frame_names(engine), STATUS_RUNNING, 1.0, {}, "")
+        pack(rec, engine.snapshot(), STATUS_RUNNING, 1.0, {}, "")
         d = engine.last.diagnostics
         for i in range(len(d.task_names)):
             s = slice(d.offsets[i], d.offsets[i + 1])

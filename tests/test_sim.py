@@ -87,14 +87,14 @@ BAD_COMMANDS = [
     (C.SetEnabled("nose", False), "unknown task"),
     (C.SetThreshold("platform", -1.0), "> 0"),
     (C.SetThreshold("platform", float("nan")), "> 0"),
-    (C.SetActivationWidth("posture", 1.5), "(0, 1)"),
-    (C.SetGains("right_tcp_position", stiffness=(1.0, 2.0)), "3 finite numbers"),
+    (C.SetActivationWidth("posture", 1.5), "0 < h/δ < 1"),
+    (C.SetGains("right_tcp_position", stiffness=(1.0, 2.0)), "expected 3 numbers"),
     (C.SetGains("right_tcp_position", damping=(-1.0, 2.0, 3.0)), "≥ 0"),
     (C.ApplyWrench("w", "nose", force=(1.0, 0.0, 0.0)), "unknown link"),
     (C.ApplyWrench("w", "left_tcp", force=(1e9, 0.0, 0.0)), "magnitude"),
     (C.ApplyWrench("", "left_tcp"), "non-empty id"),
     (C.SetTarget("left_tcp_orientation", (1.0, 2.0)), "rotation matrix or quaternion"),
-    (C.SetTransition("soft"), "smooth, hard or dls"),
+    (C.SetTransition("soft"), "'smooth', 'hard', 'dls'"),
     (C.ClearWrench("ghost"), "no wrench"),
     (C.Pause(), "not an engine command"),
 ]
@@ -104,12 +104,15 @@ BAD_COMMANDS = [
 def test_bad_commands_are_rejected_with_a_reason_and_never_applied(free, cmd, reason):
     e = Engine(free)
     run(e, 0.05)
-    before = (e.controller._delta.copy(), e.controller._Kbar.copy(), e.controller._Dbar.copy(),
+    before = (e.controller.thresholds, e.controller.schedule.max_reflected_inertia.copy(),
+              e.controller.schedule.activation_width_ratio.copy(), *e.controller.stacked_gains(),
               dict(e.wrenches), dict(e.targets), e.controller.params)
     with pytest.raises(C.CommandError, match=None) as err:
         e.apply(cmd)
     assert reason in str(err.value)
-    after = (e.controller._delta, e.controller._Kbar, e.controller._Dbar, e.wrenches, e.targets, e.controller.params)
+    after = (e.controller.thresholds, e.controller.schedule.max_reflected_inertia,
+             e.controller.schedule.activation_width_ratio, *e.controller.stacked_gains(), e.wrenches, e.targets,
+             e.controller.params)
     for a, b in zip(before, after, strict=True):
         assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
 
@@ -179,7 +182,7 @@ def test_compiled_trajectory_equals_the_spline_segments():
     traj = Engine(load_scenario("sim1")).trajectory
     for t in np.linspace(-0.5, 14.0, 2001):
         q, dq, ddq = traj(t)
-        for joints, spline in traj._splines:
+        for joints, spline in traj.splines:
             expect = spline(t)
             xy = [j for j in joints if traj.platform_xy is None or j not in traj.platform_xy]
             rows = np.searchsorted(joints, xy)

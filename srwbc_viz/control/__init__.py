@@ -1,37 +1,39 @@
 """The paper's controller as a library: no MuJoCo, no viser.
 
-Give it a Pinocchio model, a task hierarchy and a state; get τ and diagnostics back.
+Give it a Pinocchio model, a task hierarchy and a state; get τ and diagnostics back. ``docs/architecture.md``
+maps each of the paper's equations to the module that computes it.
 """
 
-from srwbc_viz.control.controller import (
-    TRANSITION_MODES,
-    Controller,
-    ControllerParams,
-    Decomposition,
-    LevelDiagnostics,
-    StepDiagnostics,
-    StepResult,
-)
+from srwbc_viz.control.controller import TRANSITION_MODES, Controller
+from srwbc_viz.control.diagnostics import Decomposition, LevelDiagnostics, StepDiagnostics, StepResult
 from srwbc_viz.control.dynamics import RobotDynamics
+from srwbc_viz.control.params import CONTROLLER_PARAMETERS, TASK_PARAMETERS, ControllerParams, Parameter
 from srwbc_viz.control.tasks import (
+    AppliedWrench,
     FrameTask,
     PlatformPoseTask,
     PostureTask,
     Reference,
     RotationTask,
     Task,
+    TaskSpec,
     TranslationTask,
-    make_task,
+    task_kind,
+    task_kinds,
 )
 from srwbc_viz.control.transform import T_matrix, algorithm1, closed_form_B
 
 __all__ = [
+    "CONTROLLER_PARAMETERS",
+    "TASK_PARAMETERS",
     "TRANSITION_MODES",
+    "AppliedWrench",
     "Controller",
     "ControllerParams",
     "Decomposition",
     "FrameTask",
     "LevelDiagnostics",
+    "Parameter",
     "PlatformPoseTask",
     "PostureTask",
     "Reference",
@@ -41,8 +43,10 @@ __all__ = [
     "StepResult",
     "T_matrix",
     "Task",
+    "TaskSpec",
     "TranslationTask",
     "algorithm1",
     "closed_form_B",
-    "make_task",
+    "task_kind",
+    "task_kinds",
 ]

@@ -26,8 +26,10 @@ class RobotDynamics:
         ẍ = J q̈ + J̇ q̇ for the frame's origin position and angular velocity.
       * ``T[k]`` (4, 4): T_world_frame, with views ``R[k]`` (3, 3) and ``p[k]`` (3,).
       * ``Jw``, ``dJw`` (6, n): Pinocchio's joint Jacobians (WORLD convention) and their time variation.
+      * ``q``, ``dq``: the state of the last update; ``updates``: how many updates so far (a task that
+        caches its own terms keys them on it).
 
-    Arrays are reused between updates; copy what you keep.
+    Arrays are reused between updates (the controller's workspace holds views of them); copy what you keep.
     """
 
     def __init__(self, model: pin.Model, frame_names: Sequence[str]):
@@ -73,7 +75,15 @@ class RobotDynamics:
         self.R = self.T[:, :3, :3]
         self.p = self.T[:, :3, 3]
         self._zeros = np.zeros(self.n)
+        self.q = pin.neutral(model)
+        self.dq = np.zeros(self.n)
+        self.updates = 0
         self._coriolis_fills_jacobians = self._check_coriolis_fills_jacobians()
+
+    def bound_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays a controller workspace views (its ``bound`` fields)."""
+        return {"M": self.M, "C": self.C, "g": self.g, "Jw": self.Jw, "dJw": self.dJw, "T": self.T,
+                "support": self.support, "J6": self.J6, "dJ6": self.dJ6}
 
     def _check_coriolis_fills_jacobians(self) -> bool:
         """Whether computeCoriolisMatrix leaves data.J and data.dJ equal to what
@@ -92,6 +102,8 @@ class RobotDynamics:
         """All terms at (q, q̇); with ``jacobians=False`` all but J6 and dJ6 (the caller computes them
         from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does)."""
         model, data = self.model, self.data
+        self.q, self.dq = q, dq
+        self.updates += 1
         pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
         if not self._coriolis_fills_jacobians:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
@@ -106,15 +118,27 @@ class RobotDynamics:
 
     def update_kinematics(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Only frame poses, Jacobians and their time derivatives at (q, q̇) (no M, C, g)."""
+        self.q, self.dq = q, dq
+        self.updates += 1
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         self._frames(True, dq)
 
     def update_position(self, q: np.ndarray) -> None:
         """Only M, frame poses and Jacobians at q (what the decomposition (8)–(18) needs)."""
         model, data = self.model, self.data
+        self.q, self.dq = q, self._zeros
+        self.updates += 1
         pin.computeJointJacobians(model, data, q)
         self._frames(False)
         self._crba(q)
+
+    def update_placements(self, q: np.ndarray) -> None:
+        """Only joint and task-frame placements at q (forward kinematics; for drawing)."""
+        self.q, self.dq = q, self._zeros
+        self.updates += 1
+        pin.forwardKinematics(self.model, self.data, q)
+        for k, fid in enumerate(self.frame_ids):
+            self.T[k] = pin.updateFramePlacement(self.model, self.data, fid).homogeneous
 
     def _frames(self, with_dot: bool, dq: np.ndarray | None = None, jacobians: bool = True) -> None:
         model, data = self.model, self.data

@@ -3,24 +3,33 @@
 Commands are small frozen dataclasses (picklable, they cross the process boundary). The engine
 validates each one against the running robot and controller before it changes anything; a bad one
 raises :class:`CommandError` with the reason and is never applied.
+
+Between processes a command travels in a :class:`Request` with an id, and its answer is an
+:class:`Ack` carrying the same id: two identical commands never take each other's answers.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from srwbc_viz.errors import SrwbcError
 
 __all__ = [
+    "Ack",
     "ApplyWrench",
     "ClearTarget",
     "ClearWrench",
     "Command",
     "CommandError",
+    "GetStats",
     "LoadScenario",
     "Pause",
+    "Quit",
+    "Request",
     "Reset",
+    "ResetStats",
     "Resume",
     "SetActivationWidth",
     "SetEnabled",
@@ -32,6 +41,8 @@ __all__ = [
     "SetTransition",
     "SingleStep",
     "SpringWrench",
+    "TaskCommand",
+    "check_flag",
     "check_vector",
 ]
 
@@ -55,6 +66,12 @@ def check_vector(value, size: int, what: str, bound: float | None = None) -> tup
     return values
 
 
+def check_flag(value, what: str) -> bool:
+    if not isinstance(value, bool | int) or value not in (0, 1):
+        raise CommandError(f"{what} must be true or false, got {value!r}")
+    return bool(value)
+
+
 @dataclass(frozen=True)
 class Command:
     """Base class. ``loop_level`` commands are handled by the realtime loop, not the engine."""
@@ -62,56 +79,72 @@ class Command:
     loop_level = False
 
 
+class Request(NamedTuple):
+    """A command on its way to the loop process, with the id its :class:`Ack` will carry."""
+
+    id: int
+    command: Command
+
+
+class Ack(NamedTuple):
+    """The loop's answer to request ``request_id``: accepted (``ok``) or rejected with ``reason``."""
+
+    request_id: int
+    ok: bool
+    reason: str = ""
+
+
 @dataclass(frozen=True)
-class SetEnabled(Command):
-    """Enable or disable a task: its threshold fades by the disable factor (hierarchy unchanged)."""
+class TaskCommand(Command):
+    """A command about one task (by name)."""
 
     task: str
+
+
+@dataclass(frozen=True)
+class SetEnabled(TaskCommand):
+    """Enable or disable a task: its threshold fades by the disable factor (hierarchy unchanged)."""
+
     enabled: bool
 
 
 @dataclass(frozen=True)
-class SetThreshold(Command):
+class SetThreshold(TaskCommand):
     """A task's threshold as its largest reflected mass [kg] or inertia [kg m²]."""
 
-    task: str
     max_reflected_inertia: float
 
 
 @dataclass(frozen=True)
-class SetActivationWidth(Command):
+class SetActivationWidth(TaskCommand):
     """A task's activation width ratio h/δ, 0 < ratio < 1."""
 
-    task: str
     ratio: float
 
 
 @dataclass(frozen=True)
-class SetGains(Command):
+class SetGains(TaskCommand):
     """A task's stiffness and/or damping diagonal (m numbers each, None: unchanged)."""
 
-    task: str
     stiffness: tuple[float, ...] | None = None
     damping: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
-class SetTarget(Command):
+class SetTarget(TaskCommand):
     """Hold a task's reference at a fixed target (overrides the scenario trajectory for that task).
 
     ``position``: translation [m] (3), rotation (w, x, y, z) quaternion (4) or 3×3 matrix, platform
     (x, y, yaw), posture joint values (m).
     """
 
-    task: str
     position: tuple
 
 
 @dataclass(frozen=True)
-class ClearTarget(Command):
+class ClearTarget(TaskCommand):
     """Give a task back to the scenario trajectory."""
 
-    task: str
 
 
 @dataclass(frozen=True)
@@ -194,4 +227,25 @@ class LoadScenario(Command):
     """Replace the running scenario (a name in static_config/scenarios or a path)."""
 
     scenario: str
+    loop_level = True
+
+
+@dataclass(frozen=True)
+class GetStats(Command):
+    """Ask the loop for its whole-run statistics (answered with a Stats message)."""
+
+    loop_level = True
+
+
+@dataclass(frozen=True)
+class ResetStats(Command):
+    """Start the loop's whole-run statistics afresh."""
+
+    loop_level = True
+
+
+@dataclass(frozen=True)
+class Quit(Command):
+    """End the loop process."""
+
     loop_level = True

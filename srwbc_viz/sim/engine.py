@@ -6,9 +6,8 @@ Each :meth:`Engine.step` is one 1 ms control period:
 2. references: q_ref(t) of the scenario and its forward kinematics (task targets set by commands
    override the trajectory for their task);
 3. sensing (Assumption 3): the active wrenches give τ^ext = Σ Jᵀ wrench (applied exactly to
-   MuJoCo) and the forces collocated to each task (a wrench on a task frame's body: the force for a
-   translation task, the torque about the frame origin for a rotation task, (Fx, Fy, Tz) for a
-   platform task). With ``sensing="observer"`` the controller gets τ^ext from a momentum observer
+   MuJoCo), and the controller collocates each to its tasks (each task kind says how: see
+   ``Task.collocate``). With ``sensing="observer"`` the controller gets τ^ext from a momentum observer
    instead (the collocated forces stand for wrist/platform force–torque sensors);
 4. ``Controller.step`` gives τ;
 5. admittance interface of the platform: the platform rows of the whole-body forward dynamics
@@ -16,6 +15,10 @@ Each :meth:`Engine.step` is one 1 ms control period:
    desired platform velocity, which MuJoCo's velocity servos track;
 6. ``mj_step``; divergence (NaN/inf, torque or velocity beyond the robot's limits) is recorded
    in :attr:`Engine.diverged` and the engine refuses to step until :meth:`reset`.
+
+:meth:`Engine.snapshot` is what the engine publishes: a typed record of the state, the last step's
+diagnostics, the settings and the poses to draw, which the telemetry packs without looking into the
+controller.
 """
 
 from __future__ import annotations
@@ -28,15 +31,14 @@ import numba as nb
 import numpy as np
 import pinocchio as pin
 
-from srwbc_viz.control import Controller, StepDiagnostics
-from srwbc_viz.control.tasks import FrameTask
+from srwbc_viz.control import AppliedWrench, Controller, RobotDynamics, StepDiagnostics
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.model import RobotModel
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.scenario import Scenario
 from srwbc_viz.sim.world import World, Wrench
 
-__all__ = ["SENSING_MODES", "Engine", "MomentumObserver", "StepRecord"]
+__all__ = ["SENSING_MODES", "Engine", "MomentumObserver", "Snapshot", "StepRecord"]
 
 SENSING_MODES = ("ideal", "observer")
 
@@ -108,6 +110,39 @@ class StepRecord:
     controller_us: float
 
 
+@dataclass(slots=True)
+class Snapshot:
+    r"""The engine's state as published (telemetry, GUI, recordings); arrays in Pinocchio order, per level.
+
+    Attributes:
+        t: Simulated time [s]; q, dq: the state at t.
+        step: The last step's record (None before the first step).
+        enabled, max_reflected_inertia, activation_width_ratio: (r,) settings of each level.
+        target_override: (r,) bool, the level follows a commanded target instead of the scenario.
+        anchors: Names of the points the tasks are drawn at (each once, in task order).
+        anchor_pos, anchor_rot: (A, 3), (A, 3, 3) their poses at q.
+        target_pos, target_rot: Their target poses (each task on an anchor sets what its reference fixes).
+        transition, null_space_compliance: The controller's modes.
+    """
+
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    tau_rate: float
+    step: StepRecord | None
+    enabled: np.ndarray
+    max_reflected_inertia: np.ndarray
+    activation_width_ratio: np.ndarray
+    target_override: np.ndarray
+    anchors: tuple[str, ...]
+    anchor_pos: np.ndarray
+    anchor_rot: np.ndarray
+    target_pos: np.ndarray
+    target_rot: np.ndarray
+    transition: str
+    null_space_compliance: bool
+
+
 @nb.njit(cache=True, nogil=True)
 def _abs_max(x):  # pragma: no cover - compiled
     """max |xₖ| over the finite entries, and whether all entries are finite."""
@@ -161,16 +196,15 @@ class Engine:
         self._no_platform = np.zeros(0)
         self.diverged: str | None = None
         self.reset()
+        frames = self.controller.hierarchy.frames
+        self._pose_dyn = RobotDynamics(self.robot.pin_model, frames)  # poses for snapshots
+        self.anchors = tuple(dict.fromkeys(t.anchor for t in self.controller.tasks if t.anchor is not None))
 
     # ------------------------------------------------------------------------------- lifecycle
     def reset(self) -> None:
         """The scenario's initial state; controller, wrenches, targets and events as at the start."""
         sc = self.scenario
         self.controller = Controller.from_config(self.robot.pin_model, sc.controller)
-        ctrl = self.controller
-        self._frame_tasks = [(i, t) for i, t in enumerate(ctrl.tasks) if isinstance(t, FrameTask)]
-        model = self.robot.pin_model
-        self._frame_joint = {t.name: model.frames[model.getFrameId(t.frame)].parentJoint for _, t in self._frame_tasks}
         q_ref, dq_ref, _ = self.trajectory(0.0)
         q0 = q_ref + sc.initial_offset(self.robot.joint_names)
         self.world.set_state(q0, dq_ref, 0.0)
@@ -189,8 +223,6 @@ class Engine:
         self.tau_prev: np.ndarray | None = None
         self.tau_rate = 0.0
         self._had_wrenches = True
-        self._zeros_n = np.zeros(self.n)
-        self._zeros_m = np.zeros(self.controller.msum)
 
     def warm_up(self) -> None:
         """Two steps, then :meth:`reset`: numba compiles (about 30 s on a fresh install) or loads from its
@@ -201,26 +233,29 @@ class Engine:
 
     # -------------------------------------------------------------------------------- commands
     def apply(self, cmd: C.Command) -> None:
-        """Validate and apply a command; raises CommandError (and changes nothing) when invalid."""
+        """Validate and apply a command; raises CommandError (and changes nothing) when invalid.
+
+        Values are validated where they are defined (the controller's parameter schema, the task's
+        reference checks); their errors come back as the command's rejection, with the same words.
+        """
+        try:
+            self._apply(cmd)
+        except C.CommandError:
+            raise
+        except (SrwbcError, TypeError, ValueError) as exc:
+            raise C.CommandError(str(exc)) from None
+
+    def _apply(self, cmd: C.Command) -> None:
         ctrl = self.controller
         if isinstance(cmd, C.Reset):
             self.reset()
-            return
-        if isinstance(cmd, C.SetTransition):
-            if cmd.mode not in ("smooth", "hard", "dls"):
-                raise C.CommandError(f"transition must be smooth, hard or dls, got {cmd.mode!r}")
+        elif isinstance(cmd, C.SetTransition):
             ctrl.set_transition(cmd.mode)
-            return
-        if isinstance(cmd, C.SetNullSpaceCompliance):
-            try:
-                ctrl.set_null_space_compliance(bool(cmd.on))
-            except SrwbcError as exc:
-                raise C.CommandError(str(exc)) from None
-            return
-        if isinstance(cmd, C.ApplyWrench | C.SpringWrench):
+        elif isinstance(cmd, C.SetNullSpaceCompliance):
+            ctrl.set_null_space_compliance(cmd.on)
+        elif isinstance(cmd, C.ApplyWrench | C.SpringWrench):
             self._wrench_command(cmd)
-            return
-        if isinstance(cmd, C.ClearWrench):
+        elif isinstance(cmd, C.ClearWrench):
             if cmd.id is None:
                 self.wrenches.clear()
                 self.springs.clear()
@@ -229,43 +264,25 @@ class Engine:
                 self.springs.pop(cmd.id, None)
             else:
                 raise C.CommandError(f"no wrench {cmd.id!r}; active: {', '.join(self.wrench_ids()) or 'none'}")
-            return
-        task_cmds = (C.SetEnabled, C.SetThreshold, C.SetActivationWidth, C.SetGains, C.SetTarget, C.ClearTarget)
-        if not isinstance(cmd, task_cmds):
-            raise C.CommandError(f"{type(cmd).__name__} is not an engine command")
-        if cmd.task not in ctrl.task_names:
-            raise C.CommandError(f"unknown task {cmd.task!r}; tasks: {', '.join(ctrl.task_names)}")
-        task = ctrl.task(cmd.task)
-        try:
+        elif isinstance(cmd, C.TaskCommand):
+            if cmd.task not in ctrl.task_names:
+                raise C.CommandError(f"unknown task {cmd.task!r}; tasks: {', '.join(ctrl.task_names)}")
+            task = ctrl.task(cmd.task)
             if isinstance(cmd, C.SetEnabled):
-                ctrl.set_enabled(cmd.task, bool(cmd.enabled))
+                ctrl.set_enabled(cmd.task, C.check_flag(cmd.enabled, "enabled"))
             elif isinstance(cmd, C.SetThreshold):
-                value = float(cmd.max_reflected_inertia)
-                if not (value > 0 and math.isfinite(value)):
-                    raise C.CommandError("max_reflected_inertia must be > 0 [kg or kg m²], "
-                                         f"got {cmd.max_reflected_inertia!r}")
-                ctrl.set_max_reflected_inertia(cmd.task, value)
+                ctrl.set_max_reflected_inertia(cmd.task, cmd.max_reflected_inertia)
             elif isinstance(cmd, C.SetActivationWidth):
-                ratio = float(cmd.ratio)
-                if not 0 < ratio < 1:
-                    raise C.CommandError(f"activation width ratio must be in (0, 1), got {cmd.ratio!r}")
-                ctrl.set_activation_width_ratio(cmd.task, ratio)
+                ctrl.set_activation_width_ratio(cmd.task, cmd.ratio)
             elif isinstance(cmd, C.SetGains):
-                k = None if cmd.stiffness is None else C.check_vector(cmd.stiffness, task.dim, "stiffness")
-                d = None if cmd.damping is None else C.check_vector(cmd.damping, task.dim, "damping")
-                if any(v < 0 for v in (k or ()) + (d or ())):
-                    raise C.CommandError("gains must be ≥ 0")
-                ctrl.set_gains(cmd.task, k, d)
+                ctrl.set_gains(cmd.task, cmd.stiffness, cmd.damping)
             elif isinstance(cmd, C.SetTarget):
-                ref = task.make_reference(np.asarray(cmd.position, dtype=float))
-                self.targets[cmd.task] = ref.position
+                self.targets[cmd.task] = task.make_reference(np.asarray(cmd.position, dtype=float)).position
             elif isinstance(cmd, C.ClearTarget):
                 self.targets.pop(cmd.task, None)
                 self._refs_static = False
-        except C.CommandError:
-            raise
-        except (SrwbcError, TypeError, ValueError) as exc:
-            raise C.CommandError(str(exc)) from None
+        else:
+            raise C.CommandError(f"{type(cmd).__name__} is not an engine command")
 
     def _wrench_command(self, cmd) -> None:
         if not isinstance(cmd.id, str) or not cmd.id:
@@ -312,30 +329,6 @@ class Engine:
             out.append((wid, Wrench(s.link, tuple(s.point), tuple(f), (0.0, 0.0, 0.0))))
         return out
 
-    def _collocate(self, wrenches: list[tuple[str, Wrench]]) -> np.ndarray:
-        """F^ext of each frame task from the wrenches acting on its frame's body (world axes)."""
-        ctrl = self.controller
-        f_ext = np.zeros(ctrl.msum)
-        if not wrenches:
-            return f_ext
-        model = self.robot.pin_model
-        for i, task in self._frame_tasks:
-            o = ctrl.offsets[i]
-            x_frame, _R = self.world.link_pose(task.frame)
-            for _wid, w in wrenches:
-                if model.frames[model.getFrameId(w.link)].parentJoint != self._frame_joint[task.name]:
-                    continue
-                p = self.world.point_world(w.link, w.point)
-                f = np.asarray(w.force)
-                moment = np.asarray(w.torque) + np.cross(p - x_frame, f)
-                if task.kind == "translation":
-                    f_ext[o:o + 3] += f
-                elif task.kind == "rotation":
-                    f_ext[o:o + 3] += moment
-                elif task.kind == "platform_pose":
-                    f_ext[o:o + 3] += (f[0], f[1], moment[2])
-        return f_ext
-
     def step(self) -> StepRecord:
         """Advance the simulation by one control period."""
         if self.diverged:
@@ -348,16 +341,19 @@ class Engine:
             self.observer.update(q, dq, self._tau_applied)
         self._references(t)
         wrenches = self._active_wrenches(dq) if (self.wrenches or self.springs) else []
+        applied = None
+        tau_ext = None
         if wrenches or self._had_wrenches:
             tau_ext = self.world.apply_wrenches([w for _, w in wrenches])
-            f_ext = self._collocate(wrenches)
+            applied = [AppliedWrench(w.link, np.asarray(w.point), np.asarray(w.force), np.asarray(w.torque))
+                       for _, w in wrenches]
             self._had_wrenches = bool(wrenches)
-        else:
-            tau_ext, f_ext = self._zeros_n, self._zeros_m
         tau_ext_sensed = tau_ext if self.sensing == "ideal" else self.observer.r.copy()
         t0 = time.perf_counter()
-        tau, diag = self.controller.step(q, dq, t, f_ext, tau_ext_sensed)
+        tau, diag = self.controller.step(q, dq, t, tau_ext=tau_ext_sensed, wrenches=applied)
         controller_us = (time.perf_counter() - t0) * 1e6
+        if tau_ext is None:
+            tau_ext = np.zeros(self.n)
         # admittance interface: the model's platform acceleration under the virtual forces
         pidx = self.platform_idx
         v_cmd = self._no_platform
@@ -382,7 +378,7 @@ class Engine:
             self.tau_rate = rate / self.dt
         points = tuple((wid, self.world.point_world(w.link, w.point), np.asarray(w.force), np.asarray(w.torque))
                        for wid, w in wrenches) if wrenches else ()
-        self.last = StepRecord(t, q, dq, tau, diag, f_ext, tau_ext, points, controller_us)
+        self.last = StepRecord(t, q, dq, tau, diag, diag.external_force, tau_ext, points, controller_us)
         self._check(tau, tau_max, dq_max, finite)
         return self.last
 
@@ -399,3 +395,32 @@ class Engine:
             k = int(np.argmax(np.abs(dqp)))
             self.diverged = (f"velocity of {self.robot.joint_names[k]} is {dqp[k]:.4g}, beyond the limit "
                              f"±{cfg.max_velocity:g} at t = {self.t:.3f} s")
+
+    # ------------------------------------------------------------------------------- publishing
+    def snapshot(self) -> Snapshot:
+        """The state to publish now (see :class:`Snapshot`)."""
+        ctrl = self.controller
+        q, dq = self.world.state()
+        dyn = self._pose_dyn
+        dyn.update_placements(q)
+        A = len(self.anchors)
+        pos, rot = np.zeros((A, 3)), np.tile(np.eye(3), (A, 1, 1))
+        target_pos, target_rot = pos.copy(), rot.copy()
+        slot = {name: k for k, name in enumerate(self.anchors)}
+        posed: set[int] = set()
+        for i, task in enumerate(ctrl.tasks):
+            if task.anchor is None:
+                continue
+            k = slot[task.anchor]
+            if k not in posed:  # the first task on an anchor gives its pose; the others' references refine the target
+                posed.add(k)
+                pos[k], rot[k] = task.anchor_pose(dyn)
+                target_pos[k], target_rot[k] = pos[k], rot[k]
+            ref = ctrl.reference(i)
+            if ref is not None:
+                target_pos[k], target_rot[k] = task.target_pose(ref.position, target_pos[k], target_rot[k])
+        sched = ctrl.schedule
+        return Snapshot(self.t, q, dq, self.tau_rate, self.last, sched.enabled.copy(),
+                        sched.max_reflected_inertia.copy(), sched.activation_width_ratio.copy(),
+                        np.array([name in self.targets for name in ctrl.task_names]), self.anchors, pos, rot,
+                        target_pos, target_rot, ctrl.params.transition, ctrl.params.null_space_compliance)

@@ -4,8 +4,10 @@
 ``joint_names`` (n), ``tau_rate`` (T, ‖dτ/dt‖ of the upper body), ``tau_ext`` (T×n), and per level
 i = 1..r: ``err_i`` (T×mᵢ task error x̃ᵢ), ``act_i`` (activations, descending σ, 0 beyond the rank),
 ``sigma_i``, ``fext_i`` (external force collocated to task i), ``delta_i`` (T, effective threshold δᵢ),
-``enabled_i`` (T), ``stiffness_i``/``damping_i`` (mᵢ, diagonals of K̄ᵢ, D̄ᵢ at the end of the run), and
-``task_kinds`` (r). ``metrics.json`` adds the scenario's figures and numbers (:mod:`srwbc_viz.analysis`).
+``enabled_i`` (T), ``stiffness_i``/``damping_i`` (mᵢ, diagonals of K̄ᵢ, D̄ᵢ at the end of the run),
+``coords_i`` (mᵢ names of the task coordinates), ``task_kinds`` (r) and ``platform_joints`` (the
+velocity-controlled joints). ``metrics.json`` adds the scenario's figures and numbers
+(:mod:`srwbc_viz.analysis`).
 """
 
 from __future__ import annotations
@@ -67,11 +69,14 @@ class Recorder:
         k = self.k
         out = {"t": self.t[:k], "q": self.q[:k], "dq": self.dq[:k], "tau": self.tau[:k], "tau_ext": self.tau_ext[:k],
                "tau_rate": self.tau_rate[:k], "task_names": np.array(ctrl.task_names),
-               "task_kinds": np.array(ctrl.kinds), "joint_names": np.array(self.engine.robot.joint_names)}
+               "task_kinds": np.array(ctrl.kinds), "joint_names": np.array(self.engine.robot.joint_names),
+               "platform_joints": np.array(self.engine.world.platform_joints, dtype=str)}
         for i, task in enumerate(ctrl.tasks):
             s = slice(ctrl.offsets[i], ctrl.offsets[i + 1])
-            out[f"stiffness_{i + 1}"] = np.diag(task.stiffness).copy()
-            out[f"damping_{i + 1}"] = np.diag(task.damping).copy()
+            K, D = ctrl.gains(i)
+            out[f"stiffness_{i + 1}"] = np.diag(K).copy()
+            out[f"damping_{i + 1}"] = np.diag(D).copy()
+            out[f"coords_{i + 1}"] = np.array(task.coordinate_names)
             out[f"err_{i + 1}"] = self.err[:k, s]
             out[f"act_{i + 1}"] = self.act[:k, s]
             out[f"sigma_{i + 1}"] = self.sigma[:k, s]

@@ -221,6 +221,12 @@ class JointTrajectory:
                     self._widths[j, :K - 1] = sp._h
                     self._coeffs[j, :K - 1] = sp._c[:, :, col].T
 
+    @property
+    def splines(self) -> tuple[tuple[np.ndarray, _Spline], ...]:
+        """(joint indices, their C² spline) per group of joints sharing key times (what the compiled
+        evaluation packs)."""
+        return tuple(self._splines)
+
     def static(self, t: float) -> bool:
         """Whether q_ref is constant from t on (after the last key and the end of the circle)."""
         if t < self.end:

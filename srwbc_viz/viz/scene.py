@@ -1,4 +1,4 @@
-"""The 3D scene: robot (batched primitives, meshes), task frames and targets, wrench arrows.
+"""The 3D scene: robot (batched primitives, meshes), task anchors and their targets, wrench arrows.
 
 Nodes are created once; :meth:`RobotScene.update` only sets poses (a few batched messages per frame:
 one per primitive kind and property, instead of one per link). Call it inside ``server.atomic()``.
@@ -48,11 +48,11 @@ class RobotScene:
     Args:
         server: The viser server.
         robot: The robot model (visuals and kinematics).
-        frames: Task frames to show with their targets.
+        anchors: Task anchors (frames, or other points such as the centre of mass) to show with their targets.
         root: Scene-tree prefix.
     """
 
-    def __init__(self, server: viser.ViserServer, robot: RobotModel, frames: list[str], root: str = "/robot"):
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, anchors: list[str], root: str = "/robot"):
         self.server = server
         self.robot = robot
         self.root = root
@@ -84,13 +84,12 @@ class RobotScene:
                                                   opacity=float(v.rgba[3]) if v.rgba[3] < 1 else None,
                                                   cast_shadow=False, receive_shadow=False)
             self._meshes.append((handle, link_ids[v.link], v.origin))
-        self.frames = list(frames)
-        self._frame_ids = [model.getFrameId(f) for f in self.frames]
-        self._frame_nodes = [server.scene.add_frame(f"/tasks/{f}", axes_length=0.14, axes_radius=0.008)
-                             for f in self.frames]
-        self._target_nodes = [server.scene.add_frame(f"/targets/{f}", axes_length=0.09, axes_radius=0.005,
+        self.anchors = list(anchors)
+        self._frame_nodes = [server.scene.add_frame(f"/tasks/{a}", axes_length=0.14, axes_radius=0.008)
+                             for a in self.anchors]
+        self._target_nodes = [server.scene.add_frame(f"/targets/{a}", axes_length=0.09, axes_radius=0.005,
                                                      origin_radius=0.018, origin_color=(255, 120, 200))
-                              for f in self.frames]
+                              for a in self.anchors]
         self._arrows = server.scene.add_arrows("/wrenches", points=np.zeros((1, 2, 3)), colors=FORCE_COLOR,
                                                shaft_radius=0.012, head_radius=0.03, head_length=0.06, visible=False)
         self._arrow_count = -1
@@ -103,7 +102,7 @@ class RobotScene:
         anything was sent.
         """
         q = frame["q"]
-        key = np.concatenate([q, frame["target_pos"].ravel(), frame["target_rot"].ravel(),
+        key = np.concatenate([q, frame["anchor_pos"].ravel(), frame["target_pos"].ravel(), frame["target_rot"].ravel(),
                               frame["wrench_pos"].ravel(), frame["wrench_force"].ravel(),
                               frame["wrench_torque"].ravel(), frame["wrench_active"].astype(float)])
         if self._last_key is not None and np.allclose(key, self._last_key, rtol=0.0, atol=1e-6):
@@ -121,8 +120,8 @@ class RobotScene:
             handle.position = T[:3, 3]
             handle.wxyz = rotmat_to_wxyz(T[:3, :3])
         for k, (node, target) in enumerate(zip(self._frame_nodes, self._target_nodes, strict=True)):
-            node.position = frame["frame_pos"][k]
-            node.wxyz = rotmat_to_wxyz(frame["frame_rot"][k])
+            node.position = frame["anchor_pos"][k]
+            node.wxyz = rotmat_to_wxyz(frame["anchor_rot"][k])
             target.position = frame["target_pos"][k]
             target.wxyz = rotmat_to_wxyz(frame["target_rot"][k])
         active = np.flatnonzero(frame["wrench_active"])
@@ -145,6 +144,17 @@ class RobotScene:
             self._arrows.visible = False
         self._arrow_count = len(segments)
         return True
+
+    @property
+    def robot_nodes(self) -> list:
+        """The scene handles that draw the robot itself (batched primitives and meshes)."""
+        return [h for h, *_ in self._groups] + [h for h, *_ in self._meshes]
+
+    def link_position(self, link: str, q: np.ndarray) -> np.ndarray:
+        """World position of a link's frame at configuration q."""
+        model = self.robot.pin_model
+        pin.framesForwardKinematics(model, self.data, q)
+        return self.data.oMf[model.getFrameId(link)].translation.copy()
 
     def remove(self) -> None:
         for handle, *_ in self._groups:

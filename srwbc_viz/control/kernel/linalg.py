@@ -1,0 +1,221 @@
+r"""Linear algebra of the kernels: Cholesky and triangular inverse of M, one-sided Jacobi SVD, an
+orthonormal basis of a projector's range, and the rotation logarithm.
+
+Plain loops over contiguous rows (numba): at the sizes of a control step (n ≈ 7–50) a LAPACK call
+costs more in overhead than these loops take.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from srwbc_viz.control.kernel.jit import jit
+
+__all__ = ["RANGE_ATOL", "cholesky", "log3", "lower_inverse", "range_basis", "svd_rows", "wrap_angle"]
+
+#: Residual below which a direction is outside the range of Pᵢ (dimensionless, eigenvalues ≤ 1).
+RANGE_ATOL = 1e-10
+
+
+@jit
+def cholesky(A: np.ndarray, L: np.ndarray) -> None:
+    """L Lᵀ = A for symmetric positive definite A; reads the upper triangle of A only."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if s <= 0.0:
+            raise ValueError("inertia matrix is not positive definite")
+        ljj = np.sqrt(s)
+        L[j, j] = ljj
+        for i in range(j + 1, n):
+            s = A[j, i]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / ljj
+        for i in range(j):
+            L[i, j] = 0.0
+
+
+@jit
+def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
+    """Li = L⁻¹ for lower-triangular L (forward substitution, no general inversion).
+
+    Row by row, L[i, i] Li[i, :] = eᵢ − Σ_{k<i} L[i, k] Li[k, :]: every update runs along a contiguous
+    row (twice as fast as column by column for n = 20).
+    """
+    n = L.shape[0]
+    for i in range(n):
+        for j in range(n):
+            Li[i, j] = 0.0
+        Li[i, i] = 1.0
+        for k in range(i):
+            lik = L[i, k]
+            for j in range(k + 1):
+                Li[i, j] -= lik * Li[k, j]
+        inv = 1.0 / L[i, i]
+        for j in range(i + 1):
+            Li[i, j] *= inv
+
+
+@jit
+def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarray, warm: bool = False) -> None:
+    """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
+
+    Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
+    A = R diag(s) Ṽᵀ. On return A[:count, :length] holds Rᵀ A (row k = s[k] ṽₖᵀ), R[:count, :count]
+    the orthogonal R and s[:count] the row norms, sorted by descending s. With ``warm``, R holds an
+    orthogonal R₀ on entry and A is taken as R₀ᵀ A₀ (already rotated): the result is R = R₀ G. One-sided Jacobi has high
+    relative accuracy: small singular values and their vectors are as exact as the data allow (no Gram
+    matrix). Rows are contiguous, so every inner loop runs over contiguous memory.
+    """
+    if not warm:
+        for i in range(count):
+            for j in range(count):
+                R[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(60):
+        # squared row norms, recomputed each sweep and updated exactly by each rotation in between
+        for j in range(count):
+            acc = 0.0
+            for k in range(length):
+                acc += A[j, k] * A[j, k]
+            s[j] = acc
+        rotated = False
+        for p in range(count - 1):
+            for q in range(p + 1, count):
+                gamma = 0.0
+                for k in range(length):
+                    gamma += A[p, k] * A[q, k]
+                alpha = s[p]
+                beta = s[q]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                if zeta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                sn = c * t
+                for k in range(length):
+                    ap = A[p, k]
+                    aq = A[q, k]
+                    A[p, k] = c * ap - sn * aq
+                    A[q, k] = sn * ap + c * aq
+                for k in range(count):
+                    rp = R[k, p]
+                    rq = R[k, q]
+                    R[k, p] = c * rp - sn * rq
+                    R[k, q] = sn * rp + c * rq
+                s[p] = alpha - t * gamma
+                s[q] = beta + t * gamma
+        if not rotated:
+            break
+    for j in range(count):
+        norm = 0.0
+        for k in range(length):
+            norm += A[j, k] * A[j, k]
+        s[j] = np.sqrt(norm)
+    for i in range(count):  # selection sort, descending (count ≤ n is small)
+        best = i
+        for j in range(i + 1, count):
+            if s[j] > s[best]:
+                best = j
+        if best != i:
+            tmp = s[i]
+            s[i] = s[best]
+            s[best] = tmp
+            for k in range(length):
+                tmp = A[i, k]
+                A[i, k] = A[best, k]
+                A[best, k] = tmp
+            for k in range(count):
+                tmp = R[k, i]
+                R[k, i] = R[k, best]
+                R[k, best] = tmp
+
+
+@jit
+def range_basis(P: np.ndarray, QT: np.ndarray) -> int:
+    """Orthonormal rows QT[:d] spanning the range of the symmetric matrix P; returns d (its rank).
+
+    Pivoted modified Gram–Schmidt on the rows of P (rank-revealing): repeatedly take the row with
+    the largest residual, normalise it, remove it from the others; stop when every residual is below
+    RANGE_ATOL (P is dimensionless, eigenvalues ≤ 1; exactly removed directions leave ~1e-15).
+    """
+    n = P.shape[0]
+    Rw = P.copy()
+    norms = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += Rw[i, k] * Rw[i, k]
+        norms[i] = acc
+    d = 0
+    for _c in range(n):
+        best = 0
+        for i in range(1, n):
+            if norms[i] > norms[best]:
+                best = i
+        if norms[best] <= RANGE_ATOL * RANGE_ATOL:
+            break
+        for k in range(n):
+            QT[d, k] = Rw[best, k]
+        for c in range(d):  # re-orthogonalise ("twice is enough"): P may have tiny eigenvalues
+            acc = 0.0
+            for k in range(n):
+                acc += QT[d, k] * QT[c, k]
+            for k in range(n):
+                QT[d, k] -= acc * QT[c, k]
+        acc = 0.0
+        for k in range(n):
+            acc += QT[d, k] * QT[d, k]
+        inv = 1.0 / np.sqrt(acc)
+        for k in range(n):
+            QT[d, k] *= inv
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += Rw[i, k] * QT[d, k]
+            norms[i] = 0.0
+            for k in range(n):
+                Rw[i, k] -= acc * QT[d, k]
+                norms[i] += Rw[i, k] * Rw[i, k]
+        d += 1
+    return d
+
+
+@jit
+def log3(R: np.ndarray, out: np.ndarray) -> None:
+    """Rotation vector ω with exp([ω]×) = R (angle in [0, π]), robust near 0 and π."""
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    c = min(1.0, max(-1.0, c))
+    theta = np.arccos(c)
+    wx = 0.5 * (R[2, 1] - R[1, 2])
+    wy = 0.5 * (R[0, 2] - R[2, 0])
+    wz = 0.5 * (R[1, 0] - R[0, 1])  # (wx, wy, wz) = sin θ · axis
+    if theta < 1e-4:
+        f = 1.0 + theta * theta / 6.0
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    elif theta < np.pi - 1e-4:
+        f = theta / np.sin(theta)
+        out[0], out[1], out[2] = f * wx, f * wy, f * wz
+    else:  # near π: axis from a aᵀ = ((R + Rᵀ)/2 − cos θ I)/(1 − cos θ)
+        k = 0
+        for i in range(1, 3):
+            if R[i, i] > R[k, k]:
+                k = i
+        a = np.empty(3)
+        for i in range(3):
+            a[i] = 0.5 * (R[i, k] + R[k, i]) - (c if i == k else 0.0)
+        norm = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        sign = 1.0 if a[0] * wx + a[1] * wy + a[2] * wz >= 0.0 else -1.0
+        for i in range(3):
+            out[i] = sign * theta * a[i] / norm
+
+
+@jit
+def wrap_angle(x: float) -> float:
+    """x wrapped to [−π, π)."""
+    return (x + np.pi) % (2.0 * np.pi) - np.pi

@@ -1,0 +1,180 @@
+r"""The workspace of a control step: every array the kernels read or write, declared once (``LAYOUT``).
+
+A kernel takes the workspace ``w`` (a numba structref: one argument, whatever the number of arrays,
+unboxed in < 0.5 µs) and reads ``w.J``, ``w.sig``, ... by name. The Python side (:class:`Workspace`)
+holds the same arrays as NumPy views, so the controller, the diagnostics and the tests read them without
+a copy. Adding an array to the kernels is one line in ``LAYOUT``.
+
+Shapes are written in symbols: ``n`` joints, ``m`` = Σmᵢ stacked task coordinates, ``r`` levels, ``F``
+task frames, ``f`` frame-Jacobian rows of the frame tasks. Level i occupies rows/columns
+``off[i]:off[i+1]`` of the stacked arrays ("its block").
+
+Fields marked ``bound`` are not allocated here: they are views of the caller's arrays (Pinocchio's M, C,
+g, joint Jacobians, and the frame buffers of :class:`~srwbc_viz.control.dynamics.RobotDynamics`),
+updated in place by Pinocchio before each step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numba.core import types
+from numba.experimental import structref
+
+from srwbc_viz.control.kernel.jit import jit
+
+__all__ = ["LAYOUT", "REPORTED", "Field", "Workspace", "WorkspaceStruct"]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One array of the workspace: name, dtype ("f8" or "i8"), shape in symbols, meaning."""
+
+    name: str
+    dtype: str
+    shape: tuple[str | int, ...]
+    doc: str
+    bound: bool = False
+
+
+LAYOUT: tuple[Field, ...] = (
+    # ---- what a step reports, in this order (one contiguous copy per step for the diagnostics)
+    Field("sig", "f8", ("m",), "σᵢ,ₖ of (8), descending within each level; 0 beyond the rank"),
+    Field("act", "f8", ("m",), "activations aᵢ(σᵢ,ₖ) of (17) (or of the hard / dls mode)"),
+    Field("xerr", "f8", ("m",), "task errors x̃ᵢ = xᵢ − xᵢ,des"),
+    Field("xdt", "f8", ("m",), "task error rates ẋᵢ − ẋᵢ,des"),
+    Field("F", "f8", ("m",), "Fᵢ,ctrl of (23a) plus ((μ − μ̄)v)ᵢ: what J̄ᵢᵀ multiplies in (21)"),
+    Field("delta", "f8", ("r",), "effective thresholds δᵢ (after enable/disable fades)"),
+    Field("width", "f8", ("r",), "effective activation widths hᵢ"),
+    Field("tau", "f8", ("n",), "joint torques τ of (21)"),
+    Field("fext", "f8", ("m",), "F^ext_ẋᵢ: external forces collocated to the tasks (Assumption 3), world axes"),
+    # ---- task rows and references
+    Field("J", "f8", ("m", "n"), "stacked task Jacobians Jᵢ"),
+    Field("Jdot", "f8", ("m", "n"), "their time derivatives J̇ᵢ"),
+    Field("ref_vec", "f8", ("m",), "vector references xᵢ,des (all kernel kinds but rotation)"),
+    Field("ref_rot", "f8", ("r", 3, 3), "rotation references R_des (rotation tasks)"),
+    Field("xd_des", "f8", ("m",), "ẋᵢ,des"),
+    Field("xdd_des", "f8", ("m",), "ẍᵢ,des"),
+    Field("tau_ext", "f8", ("n",), "τ^ext: external joint torques"),
+    Field("Kbar", "f8", ("m", "m"), "K̄ᵢ in the diagonal blocks"),
+    Field("Dbar", "f8", ("m", "m"), "D̄ᵢ in the diagonal blocks"),
+    # ---- decomposition (8), (17), (18)
+    Field("L", "f8", ("n", "n"), "Cholesky factor, M = L Lᵀ"),
+    Field("Linv", "f8", ("n", "n"), "L⁻¹"),
+    Field("Jsh", "f8", ("n", "m"), "shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a), level i in its columns"),
+    Field("Jsh_prev", "f8", ("n", "m"), "J̄^# of the previous step (numerical derivative)"),
+    Field("Jsh_dot", "f8", ("n", "m"), "rate-limited d/dt J̄^# (Remark 2)"),
+    Field("Ublk", "f8", ("m", "m"), "Uᵢ in the diagonal block of level i"),
+    Field("V", "f8", ("n", "m"), "Vᵢ in the columns of level i"),
+    Field("Rwarm", "f8", ("m", "m"), "previous left singular vectors (warm start of the Jacobi SVD)"),
+    # ---- hierarchy layout (set once)
+    Field("off", "i8", ("r+1",), "level offsets into the stacked coordinates"),
+    Field("kind", "i8", ("r",), "kernel kind of each level (KIND_* of kinematics; KIND_OTHER: Python)"),
+    Field("slot", "i8", ("r",), "task frame of each frame task (index into the frame buffers), else −1"),
+    Field("qidx", "i8", ("m",), "joint index of each posture coordinate"),
+    Field("rank", "i8", ("r",), "numerical rank pᵢ of each level"),
+    Field("identity", "i8", ("r",), "1 where Jᵢ = I (a posture task over all joints, in order)"),
+    Field("ff_on", "i8", ("r",), "1 where F_ff (23b) is on (off: impedance-only, Remark 2)"),
+    Field("dyn_on", "i8", ("r",), "1 where F_comp^dyn (23d) is on"),
+    Field("frame_src", "i8", ("f",), "row of the frame Jacobians (6·frame + axis) of each frame-task row"),
+    Field("frame_dst", "i8", ("f",), "stacked row it goes to"),
+    # ---- Pinocchio's terms and the task frames (bound: views of RobotDynamics' arrays)
+    Field("M", "f8", ("n", "n"), "joint-space inertia (armature included)", bound=True),
+    Field("C", "f8", ("n", "n"), "Coriolis matrix with Ṁ = C + Cᵀ (column-major)", bound=True),
+    Field("g", "f8", ("n",), "generalized gravity", bound=True),
+    Field("Jw", "f8", (6, "n"), "joint Jacobians, WORLD convention (Pinocchio's data.J)", bound=True),
+    Field("dJw", "f8", (6, "n"), "their time variation (data.dJ)", bound=True),
+    Field("T", "f8", ("F", 4, 4), "placements T_world_frame of the task frames", bound=True),
+    Field("support", "i8", ("F", "n"), "1 where a joint moves the frame", bound=True),
+    Field("J6", "f8", ("F", 6, "n"), "frame Jacobians, LOCAL_WORLD_ALIGNED", bound=True),
+    Field("dJ6", "f8", ("F", 6, "n"), "their time derivatives", bound=True),
+)
+
+#: The fields a step reports (the head of the float buffer).
+REPORTED = ("sig", "act", "xerr", "xdt", "F", "delta", "width", "tau", "fext")
+assert tuple(f.name for f in LAYOUT[:len(REPORTED)]) == REPORTED
+
+
+@structref.register
+class WorkspaceType(types.StructRef):
+    """numba type of the workspace: one member per LAYOUT field."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class WorkspaceStruct(structref.StructRefProxy):
+    """The workspace as the kernels see it (members named as in LAYOUT)."""
+
+
+structref.define_proxy(WorkspaceStruct, WorkspaceType, [f.name for f in LAYOUT])
+
+
+@jit
+def _new_struct(*arrays):
+    return WorkspaceStruct(*arrays)
+
+
+def _shape(shape: tuple[str | int, ...], dims: Mapping[str, int]) -> tuple[int, ...]:
+    out = []
+    for s in shape:
+        if isinstance(s, int):
+            out.append(s)
+        elif "+" in s:
+            sym, extra = s.split("+")
+            out.append(dims[sym] + int(extra))
+        else:
+            out.append(dims[s])
+    return tuple(out)
+
+
+class Workspace:
+    """The arrays of one controller: NumPy views (attributes named as in LAYOUT) and ``struct``, the
+    same arrays as the kernels' typed view.
+
+    Args:
+        n, m, r, frames, rows: The dimensions (joints, Σmᵢ, levels, task frames, frame-task rows).
+        bound: The bound fields' arrays (shapes as in LAYOUT).
+
+    Attributes:
+        struct: What the kernels take.
+        reported: The contiguous head of the float buffer holding the REPORTED fields.
+        slices: Slice of each REPORTED field in ``reported``.
+    """
+
+    def __init__(self, n: int, m: int, r: int, frames: int, rows: int, bound: Mapping[str, np.ndarray]):
+        dims = {"n": n, "m": m, "r": r, "F": frames, "f": rows}
+        self.dims = dims
+        own = [f for f in LAYOUT if not f.bound]
+        sizes = {f.name: int(np.prod(_shape(f.shape, dims))) for f in own}
+        floats = [f for f in own if f.dtype == "f8"]
+        ints = [f for f in own if f.dtype == "i8"]
+        fbuf = np.zeros(sum(sizes[f.name] for f in floats))
+        ibuf = np.zeros(sum(sizes[f.name] for f in ints), dtype=np.int64)
+        arrays: dict[str, np.ndarray] = {}
+        for fields, buf in ((floats, fbuf), (ints, ibuf)):
+            start = 0
+            for f in fields:
+                size = sizes[f.name]
+                arrays[f.name] = buf[start:start + size].reshape(_shape(f.shape, dims))
+                start += size
+        for f in LAYOUT:
+            if not f.bound:
+                continue
+            arr = bound[f.name]
+            expected = _shape(f.shape, dims)
+            if arr.shape != expected or arr.dtype != np.dtype(f.dtype):
+                raise ValueError(f"workspace field {f.name}: expected {f.dtype} {expected}, "
+                                 f"got {arr.dtype} {arr.shape}")
+            arrays[f.name] = arr
+        for name, arr in arrays.items():
+            setattr(self, name, arr)
+        self.reported = fbuf[:sum(sizes[name] for name in REPORTED)]
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for name in REPORTED:
+            self.slices[name] = slice(start, start + sizes[name])
+            start += sizes[name]
+        self.struct = _new_struct(*(arrays[f.name] for f in LAYOUT))
