@@ -122,7 +122,7 @@ class Loop:
             old.close(unlink=True)
 
     def handle(self, request: C.Request) -> None:
-        """Apply one request and answer it with an Ack of the same id."""
+        """Apply one request and answer it with an Ack of the same id (GetStats: with Stats)."""
         if not isinstance(request, C.Request):
             return
         cmd = request.command
@@ -131,6 +131,7 @@ class Loop:
                 self.quit = True
             elif isinstance(cmd, C.GetStats):
                 self.replies.put(Stats(request.id, self.stats()))
+                return
             elif isinstance(cmd, C.ResetStats):
                 self.reset_stats()
             elif isinstance(cmd, C.Pause):
