@@ -35,6 +35,7 @@ __all__ = [
     "sim1_metrics",
     "sim2_metrics",
     "singular_intervals",
+    "task_metrics",
 ]
 
 TRANSIENT = 0.5  # [s]
@@ -422,6 +423,34 @@ def rms_tcp_error(log) -> float:
     return float(np.sqrt(np.mean(norms[after][:, cols] ** 2)))
 
 
+def task_metrics(log) -> dict:
+    """Per task, for any run: error norm (max and RMS after the transient, in the task's unit), the
+    largest reflected inertia met (1/σ² of the smallest nonzero σ) and the time it was truncated (an
+    enabled task with a direction below activation 1) [s]."""
+    t = log["t"]
+    after = t > TRANSIENT if np.any(t > TRANSIENT) else np.ones(len(t), dtype=bool)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    norms = error_norms(log)
+    out = {}
+    for i, name in enumerate(log["task_names"], start=1):
+        kind = _kind(log, i)
+        sigma, act = log[f"sigma_{i}"], log[f"act_{i}"]
+        smallest = np.where(sigma > 0, sigma, np.inf).min(axis=1)
+        reflected = np.where(np.isfinite(smallest), 1.0 / smallest**2, np.inf)
+        truncated = log[f"enabled_{i}"] & np.any((sigma > 0) & (act < 1.0), axis=1)
+        out[str(name)] = {
+            "kind": kind.kind,
+            "error_unit": kind.error_unit,
+            "max_error": _round(norms[after, i - 1].max(), 6),
+            "rms_error": _round(np.sqrt(np.mean(norms[after, i - 1] ** 2)), 6),
+            "max_reflected_inertia": _round(float(reflected[np.isfinite(reflected)].max()), 3)
+            if np.isfinite(reflected).any() else None,
+            "reflected_inertia_unit": kind.threshold_unit,
+            "truncated_time_s": _round(truncated.sum() * dt, 3),
+        }
+    return out
+
+
 def report(log, out_dir: str | Path, scenario: str, reference=None) -> dict:
     """Write the figures of a run into ``out_dir`` and return its scenario-specific metrics
     (``reference``: the log of its counterfactual run, if the scenario has one)."""
@@ -429,7 +458,7 @@ def report(log, out_dir: str | Path, scenario: str, reference=None) -> dict:
     figures = []
     figure_overview(log, out / "overview.png")
     figures.append("overview.png")
-    metrics: dict = {}
+    metrics: dict = {"tasks": task_metrics(log)}
     names = [str(n) for n in log["task_names"]]
     is_paper_hierarchy = names[:5] == ["platform", "right_tcp_position", "right_tcp_orientation",
                                        "left_tcp_position", "left_tcp_orientation"]
