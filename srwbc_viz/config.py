@@ -126,11 +126,12 @@ class Table:
         except InvalidParameter as exc:
             raise ConfigError(self.file, self.path(exc.key), exc.reason) from None
 
-    def finish(self) -> None:
+    def finish(self, what: str = "") -> None:
+        """Every key was taken; otherwise a ConfigError on the first unknown one (``what``: whose keys)."""
         unknown = [k for k in self.data if k not in self._taken]
         if unknown:
             allowed = ", ".join(sorted(self._taken)) or "(none)"
-            raise self.error(unknown[0], f"unknown key; allowed keys here: {allowed}")
+            raise self.error(unknown[0], f"unknown key{f' {what}' if what else ''}; allowed keys here: {allowed}")
 
 
 # --------------------------------------------------------------------------------------------- URDF
@@ -373,7 +374,7 @@ def _load_task(t: Table, robot: RobotConfig, default_ratio: float | None) -> Tas
     fields = {key: value for key, value in fields.items() if value is not None}
     options = {key: t.raw(key, None) for key in kind_cls.options}
     options = {key: value for key, value in options.items() if value is not None}
-    t.finish()
+    t.finish(f"for a {kind_cls.kind} task")
     with t.attributing():
         options = kind_cls.resolve_options(options, info.links, tuple(info.joints))
         return TaskSpec(name, kind_cls.kind, options=options, **fields)
