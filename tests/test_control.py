@@ -85,7 +85,10 @@ def test_decomposition_reproduces_weighted_svd(make_controller, random_states):
 
 def test_wgi_properties_11(make_controller, random_states):
     """(11): J̄J̄^#J̄ = J̄, J̄^#J̄J̄^# = J̄^#, J̄J̄^# = J̄^#ᵀJ̄ᵀ for the shaped matrices, A ∈ {0, 1}."""
-    ctrl = make_controller(transition="hard")
+    check_wgi_properties_11(make_controller(transition="hard"), random_states)
+
+
+def check_wgi_properties_11(ctrl: Controller, random_states) -> None:
     for q, _dq in random_states:
         d = ctrl.decompose_at(q)
         for i in range(d.levels):
@@ -98,7 +101,10 @@ def test_wgi_properties_11(make_controller, random_states):
 
 def test_task_inertia_14(make_controller, random_states):
     """(13)–(14): ΛᵢΛᵢ^# = J̄ᵢJ̄ᵢ^#, ΛΛ^#Λ = Λ, Λ^#ΛΛ^# = Λ^#, Λᵢ = J̄ᵢ^#ᵀMJ̄ᵢ^#, Λᵢ^# = J̄ᵢM⁻¹J̄ᵢᵀ."""
-    ctrl = make_controller(transition="hard")
+    check_task_inertia_14(make_controller(transition="hard"), random_states)
+
+
+def check_task_inertia_14(ctrl: Controller, random_states) -> None:
     for q, _dq in random_states:
         d = ctrl.decompose_at(q)
         Mi = minv(ctrl.model, q)
@@ -224,6 +230,12 @@ def test_lower_level_torque_does_not_accelerate_higher_levels(make_controller, r
     (With a fading level above j, Nⱼ of (18b) is not a projector and the priority of j over i is
     only approximate until the fade ends; the paper's analysis assumes A ∈ {0, 1}.)
     """
+    assert check_strict_priority(make_controller, random_states, robot) > 100
+
+
+def check_strict_priority(make_controller, random_states, robot) -> int:
+    """The assertions of test_lower_level_torque_does_not_accelerate_higher_levels; returns how many
+    (level, higher level) pairs were checked."""
     model = robot.pin_model
     data = model.createData()
     rng = np.random.default_rng(2)
@@ -248,7 +260,7 @@ def test_lower_level_torque_does_not_accelerate_higher_levels(make_controller, r
                     xdd = d.task_jacobian(j) @ ddq
                     assert np.linalg.norm(Ua.T @ xdd) < 1e-8 * (np.linalg.norm(ddq) + 1e-12), (transition, i, j)
                     checked += 1
-    assert checked > 100
+    return checked
 
 
 # ----------------------------------------------------------------------------- μ and passivity
@@ -379,6 +391,10 @@ def test_closed_loop_task_dynamics_29(make_controller, random_states, nsc):
     Λᵢ ẍ̃ᵢ + (μᵢ + Dᵢ) ẋ̃ᵢ + Kᵢ x̃ᵢ = ΛᵢΛᵢ^# F^extᵢ (μ exact; posture with feed-forward; A ∈ {0, 1})."""
     ctrl = make_controller(transition="hard", mu_mode="exact", null_space_compliance=nsc,
                            tasks={"posture": {"impedance_only": False, "max_reflected_inertia": 1e9}})
+    check_closed_loop_29(ctrl, random_states, nsc)
+
+
+def check_closed_loop_29(ctrl: Controller, random_states, nsc: bool) -> None:
     rng = np.random.default_rng(29)
     for q, dq in random_states:
         for i, (res, scale) in enumerate(_closed_loop_residuals(ctrl, q, dq, rng, nsc)):
@@ -453,7 +469,10 @@ def test_disable_fades_activation_and_enable_restores_it(make_controller, robot)
 
 def test_task_jacobians_and_their_derivatives_match_finite_differences(make_controller, random_states, robot):
     """Jᵢ = ∂xᵢ/∂q (rotation: ω = Jω q̇ with R(q+ε)R(q−ε)ᵀ = exp(2εω)) and J̇ᵢ = d/dt Jᵢ along q̇."""
-    ctrl = make_controller()
+    check_jacobians_fd(make_controller(), random_states, robot)
+
+
+def check_jacobians_fd(ctrl: Controller, random_states, robot) -> None:
     dyn, n = ctrl.dyn, robot.n
     eps = 1e-6
 
