@@ -10,6 +10,7 @@ from srwbc_viz.control.dynamics import RobotDynamics
 from srwbc_viz.control.params import CONTROLLER_PARAMETERS, TASK_PARAMETERS, ControllerParams, Parameter
 from srwbc_viz.control.tasks import (
     AppliedWrench,
+    CenterOfMassTask,
     FrameTask,
     PlatformPoseTask,
     PostureTask,
@@ -28,6 +29,7 @@ __all__ = [
     "TASK_PARAMETERS",
     "TRANSITION_MODES",
     "AppliedWrench",
+    "CenterOfMassTask",
     "Controller",
     "ControllerParams",
     "Decomposition",
