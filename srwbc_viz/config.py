@@ -65,6 +65,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise ConfigError(path, "(file)", "file not found") from None
+    except OSError as exc:  # a folder, no permission, ...
+        raise ConfigError(path, "(file)", f"cannot read it: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", str(exc)) from None
 

@@ -278,3 +278,13 @@ until = 1.0
     fz = log["fext_2"][:, 2]
     assert np.all(fz[(t > 0.21) & (t < 0.99)] == 20.0) and np.all(fz[t > 1.01] == 0.0)
     assert not metrics["diverged"]
+
+
+def test_a_folder_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    """`srwbc-viz compare sim1` run where `--out sim1` wrote a folder: the name is still the shipped
+    scenario, and a folder given as a path is one clear error, not a traceback."""
+    (tmp_path / "sim1").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("sim1").name == "sim1"
+    with pytest.raises(ConfigError, match="is a folder"):
+        load_scenario(tmp_path / "sim1" / "")

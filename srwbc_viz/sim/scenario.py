@@ -322,9 +322,11 @@ def list_scenarios() -> list[str]:
 
 def resolve_scenario(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():  # (a folder named like a scenario, e.g. a run's output, is not one)
         return p
     candidate = SCENARIOS / f"{name_or_path}.toml"
+    if not candidate.exists() and p.is_dir() and (p.is_absolute() or len(p.parts) > 1):
+        raise ConfigError(p, "(file)", "is a folder; give a scenario .toml file or the name of a shipped scenario")
     if not candidate.exists():
         raise ConfigError(candidate, "(file)", f"no scenario {str(name_or_path)!r}; scenarios: "
                           f"{', '.join(list_scenarios())} (or give a path to a .toml file)")
