@@ -49,6 +49,16 @@ class RobotModel:
         """Index of a joint in q (Pinocchio order)."""
         return self._idx[joint]
 
+    def mujoco_spec(self):
+        """MjSpec of the robot alone: bodies, joints (armature from the config, no limits), composite
+        inertias, a site per URDF link (named as the link), visual primitives without contacts. The
+        simulation adds floor, light and actuators."""
+        return _robot_mujoco_spec(self)
+
+    def visuals(self) -> list[Visual]:
+        """The URDF's visual elements with resolved meshes (for the viewer)."""
+        return _robot_visuals(self)
+
     def q_from(self, values: Mapping[str, float], base: np.ndarray | None = None) -> np.ndarray:
         """A configuration from joint-name values (others from ``base``, default 0)."""
         q = np.zeros(self.n) if base is None else np.array(base, dtype=float)
@@ -215,10 +225,6 @@ def _robot_mujoco_spec(robot: RobotModel):
     return spec
 
 
-RobotModel.mujoco_spec = _robot_mujoco_spec  # type: ignore[attr-defined]
-RobotModel.mujoco_spec.__doc__ = """MjSpec of the robot alone: bodies, joints (armature from the config,
-no limits), composite inertias, a site per URDF link (named as the link), visual primitives without
-contacts. The simulation adds floor, light and actuators."""
 
 
 # ------------------------------------------------------------------------------------------ viewer
@@ -315,5 +321,3 @@ def _robot_visuals(robot: RobotModel) -> list[Visual]:
     return out
 
 
-RobotModel.visuals = _robot_visuals  # type: ignore[attr-defined]
-RobotModel.visuals.__doc__ = "The URDF's visual elements with resolved meshes (for the viewer)."

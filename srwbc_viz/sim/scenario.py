@@ -45,6 +45,7 @@ from srwbc_viz.config import (
     positive,
     read_toml,
 )
+from srwbc_viz.control.params import TASK_PARAMETERS
 from srwbc_viz.errors import ConfigError
 from srwbc_viz.sim.commands import ApplyWrench, ClearWrench, Command, SetEnabled, SetThreshold, SetTransition
 
@@ -461,7 +462,9 @@ def _event(e: Table, tasks: list[str], robot: RobotConfig) -> list[TimedCommand]
     elif action == "threshold":
         th = e.table("threshold")
         task = task_name("threshold.task", th.string("task"))
-        value = th.number("max_reflected_inertia", check=positive, allowed="> 0 [kg or kg m²]")
+        value = th.raw("max_reflected_inertia")
+        with th.attributing():  # the task parameter's own validation (the same as the controller file's)
+            value = TASK_PARAMETERS["max_reflected_inertia"].validate(value)
         th.finish()
         out.append(TimedCommand(t, SetThreshold(task, value)))
     else:
