@@ -12,8 +12,8 @@ Relative paths inside a TOML file are relative to the directory of that file.
 from __future__ import annotations
 
 import fnmatch
+import math
 import tomllib
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -31,6 +31,7 @@ from srwbc_viz.control.params import (
 )
 from srwbc_viz.control.tasks import PostureTask, TaskSpec, task_kind
 from srwbc_viz.errors import ConfigError, InvalidParameter
+from srwbc_viz.urdf import BASES, MIMIC_MODES, RobotDescription, read_description
 
 __all__ = [
     "REPO_ROOT",
@@ -39,18 +40,18 @@ __all__ = [
     "ControllerConfig",
     "RobotConfig",
     "Table",
-    "UrdfInfo",
     "load_controller",
     "load_robot",
     "non_negative",
     "number",
     "positive",
     "read_toml",
-    "read_urdf_info",
 ]
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-STATIC_CONFIG = REPO_ROOT / "static_config"
+#: The shipped configuration: inside the installed package (a wheel), or at the repository's top level.
+STATIC_CONFIG = next((p for p in (Path(__file__).resolve().parent / "static_config", REPO_ROOT / "static_config")
+                      if (p / "robot.toml").is_file()), REPO_ROOT / "static_config")
 
 TRANSITIONS = CONTROLLER_PARAMETERS["transition"].choices
 
@@ -140,61 +141,30 @@ class Table:
 
 
 @dataclass(frozen=True)
-class UrdfInfo:
-    """Names read from a URDF without building a model.
-
-    Attributes:
-        links: All link names (every link is a frame for the controller).
-        joints: Movable joint names in file order, with their type.
-    """
-
-    links: tuple[str, ...]
-    joints: dict[str, str]
-
-
-def read_urdf_info(path: Path, file: Path, key: str) -> UrdfInfo:
-    """Read link and movable-joint names from a URDF (errors are reported against ``file``/``key``)."""
-    if not path.is_file():
-        raise ConfigError(file, key, f"URDF file {str(path)!r} does not exist")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise ConfigError(file, key, f"URDF {str(path)!r} is not valid XML: {exc}") from None
-    links = tuple(link.get("name", "") for link in root.iter("link"))
-    joints = {j.get("name", ""): j.get("type", "") for j in root.iter("joint") if j.get("type") != "fixed"}
-    for name, jtype in joints.items():
-        if jtype not in ("revolute", "prismatic"):
-            # continuous (nq = 2), planar and floating joints would break q <-> task coordinates 1:1.
-            raise ConfigError(file, key, f"URDF joint {name!r} has type {jtype!r}; supported: revolute, "
-                              "prismatic (give continuous joints limits to make them revolute)")
-    return UrdfInfo(links, joints)
-
-
-# -------------------------------------------------------------------------------------------- robot
-
-
-@dataclass(frozen=True)
 class RobotConfig:
-    """A robot: its URDF and what the URDF does not say.
+    """A robot: its URDF (as read by :func:`srwbc_viz.urdf.read_description`) and what the URDF does not say.
 
     Attributes:
         source: The TOML file.
         name: Short name.
         urdf: Resolved URDF path.
-        urdf_info: Link and joint names of the URDF.
+        description: The cleaned URDF: links, movable joints, limits, what was locked or added.
         armature: Rotor inertia per movable joint [kg m² or kg] (MuJoCo adds the same to M).
-        home: Home position per movable joint [rad or m] (joints not listed: 0).
+        home: Home position per movable joint [rad or m] (joints not listed: 0, clipped into their limits).
         platform_joints: Velocity-controlled joints (admittance interface); the others are torque-controlled.
         servo_velocity_gain: Velocity-servo gain per platform joint [N s/m or N m s/rad].
         servo_position_gain: Drift correction of the servo [1/s].
         max_torque: Divergence bound on any commanded joint torque [N m or N].
         max_velocity: Divergence bound on any joint velocity [rad/s or m/s].
+        package_dirs: Where ``package://`` meshes are looked for first.
+        controller: The robot's default controller file (``serve --robot``), if it names one.
+        base, mimic: What the file chose (see :mod:`srwbc_viz.urdf`).
     """
 
     source: Path
     name: str
     urdf: Path
-    urdf_info: UrdfInfo
+    description: RobotDescription
     armature: Mapping[str, float]
     home: Mapping[str, float]
     platform_joints: tuple[str, ...] = ()
@@ -202,25 +172,68 @@ class RobotConfig:
     servo_position_gain: float = 20.0
     max_torque: float = 5000.0
     max_velocity: float = 25.0
+    package_dirs: tuple[Path, ...] = ()
+    controller: Path | None = None
+    base: str = "urdf"
+    mimic: str = "follow"
 
     @property
     def joint_names(self) -> tuple[str, ...]:
-        return tuple(self.urdf_info.joints)
+        return tuple(self.description.joints)
+
+
+#: Armature of joints no pattern matches, unless ``[robot.armature] default`` says otherwise [kg m² or kg].
+DEFAULT_ARMATURE = 0.0
+
+
+def _strings(table: Table, key: str) -> list[str]:
+    value = table.raw(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise table.error(key, "expected an array of strings")
+    return value
 
 
 def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
-    """Load and validate a robot TOML file (see ``static_config/robot.toml``)."""
+    """Load and validate a robot TOML file (see ``static_config/robot.toml`` and the README, "Your own
+    robot", for the keys)."""
     path = Path(path)
     top = Table(read_toml(path), path, "")
     robot = top.table("robot")
     name = robot.string("name")
     urdf = (path.parent / robot.string("urdf")).resolve()
-    info = read_urdf_info(urdf, path, robot.path("urdf"))
+    base = robot.string("base", "urdf", BASES)
+    pose = robot.raw("base_pose", [0.0] * 6)
+    if not isinstance(pose, list) or len(pose) != 6:
+        raise robot.error("base_pose", "expected 6 numbers: x, y, z [m], roll, pitch, yaw [rad]")
+    with robot.attributing():
+        pose = [number("base_pose", v, math.isfinite, "finite numbers") for v in pose]
+    if base == "urdf" and robot.has("base_pose"):
+        raise robot.error("base_pose", 'a pose needs base = "fixed" or "planar"')
+    lock = _strings(robot, "lock")
+    mimic = robot.string("mimic", "follow", MIMIC_MODES)
+    inertia = robot.string("inertia", "error", ("error", "placeholder"))
+    package_dirs = tuple((path.parent / d).resolve() for d in _strings(robot, "package_dirs"))
+    controller = robot.raw("controller", None)
+    if controller is not None and not isinstance(controller, str):
+        raise robot.error("controller", "expected a path (string) to a controller TOML file")
+    controller = (path.parent / controller).resolve() if controller else None
+    raw_home = robot.table("home", {})
+    home_values = {j: raw_home.number(j, allowed="a position [rad or m]") for j in list(raw_home.data)}
+    raw_home.finish()
+    info = read_description(urdf, base=base, base_pose=pose, lock=lock, home=home_values, mimic=mimic,
+                            inertia=inertia, config=path)
+    for j in home_values:
+        if j not in info.joints and j not in info.locked:
+            raise raw_home.error(j, f"not a movable joint of the URDF; joints: {', '.join(info.joints)}")
+    home = {j: v for j, v in home_values.items() if j in info.joints}
+    for j, value in zip(info.base_joints, pose[:2] + pose[5:], strict=False):
+        home.setdefault(j, value)
 
-    armature = dict.fromkeys(info.joints, 0.0)
     arm = robot.table("armature", {})
+    default = arm.number("default", DEFAULT_ARMATURE, check=non_negative, allowed="≥ 0 [kg m² or kg]")
+    armature = dict.fromkeys(info.joints, default)
     assigned: set[str] = set()
-    for pattern in list(arm.data):
+    for pattern in [k for k in arm.data if k != "default"]:
         value = arm.number(pattern, check=non_negative, allowed="≥ 0 [kg m² or kg]")
         matches = [j for j in info.joints if fnmatch.fnmatchcase(j, pattern)]
         if not matches:
@@ -230,17 +243,14 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
                 armature[j] = value
                 assigned.add(j)
     arm.finish()
-
-    home_table = robot.table("home", {})
-    home = _joint_values(home_table, info, allowed="a position [rad or m]")
     robot.finish()
 
     platform = top.table("platform", {})
-    joints = platform.raw("joints", [])
+    joints = platform.raw("joints", list(info.base_joints))
     if not isinstance(joints, list) or any(j not in info.joints for j in joints) or len(set(joints)) != len(joints):
         raise platform.error("joints", "expected distinct movable joints of the URDF; joints: "
                              + ", ".join(info.joints))
-    kv = platform.raw("servo_velocity_gain", [1000.0] * len(joints))
+    kv = platform.raw("servo_velocity_gain", [_servo_gain(j) for j in joints])
     if isinstance(kv, int | float) and not isinstance(kv, bool):
         kv = [kv] * len(joints)
     if not isinstance(kv, list) or len(kv) != len(joints):
@@ -254,17 +264,14 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     max_velocity = limits.number("max_velocity", 25.0, check=positive, allowed="> 0 [rad/s or m/s]")
     limits.finish()
     top.finish()
-    return RobotConfig(path, name, urdf, info, armature, home, tuple(joints), kv, kp, max_torque, max_velocity)
+    return RobotConfig(path, name, urdf, info, armature, home, tuple(joints), kv, kp, max_torque, max_velocity,
+                       package_dirs, controller, base, mimic)
 
 
-def _joint_values(table: Table, info: UrdfInfo, allowed: str) -> dict[str, float]:
-    values: dict[str, float] = {}
-    for joint in list(table.data):
-        if joint not in info.joints:
-            raise table.error(joint, f"not a movable joint of the URDF; joints: {', '.join(info.joints)}")
-        values[joint] = table.number(joint, allowed=allowed)
-    table.finish()
-    return values
+def _servo_gain(joint: str) -> float:
+    """Velocity-servo gain of a platform joint [N s/m or N m s/rad] when robot.toml gives none: stiff
+    enough to track the admittance of a 10–100 kg mobile base at 1 kHz (the default robot's are 4000, 400)."""
+    return 400.0 if joint.endswith("yaw") else 4000.0
 
 
 # ------------------------------------------------------------------------------------------- tasks
@@ -363,7 +370,7 @@ _TASK_KEYS = ("name", "kind", "stiffness", "damping", "max_reflected_inertia", "
 
 
 def _load_task(t: Table, robot: RobotConfig, default_ratio: float | None) -> TaskSpec:
-    info = robot.urdf_info
+    info = robot.description
     with t.attributing():
         name = t.string("name")
         kind_cls = task_kind(t.string("kind"))

@@ -1,4 +1,8 @@
-"""One URDF, three consumers: the controller's Pinocchio model, the MuJoCo world, the viewer."""
+"""One URDF, three consumers: the controller's Pinocchio model, the MuJoCo world, the viewer.
+
+All three are built from the cleaned URDF of :func:`srwbc_viz.urdf.read_description` (the user's file is
+never edited): the same links, joints, locks, base and mimic couplings everywhere.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +14,10 @@ import numpy as np
 import pinocchio as pin
 
 from srwbc_viz.config import STATIC_CONFIG, RobotConfig, load_robot
+from srwbc_viz.control.dynamics import link_frame
 from srwbc_viz.errors import ConfigError
 
-__all__ = ["RobotModel", "Visual", "resolve_mesh_path"]
+__all__ = ["RobotModel", "Visual", "mesh_files", "resolve_mesh_path"]
 
 
 class RobotModel:
@@ -27,15 +32,26 @@ class RobotModel:
 
     def __init__(self, config: RobotConfig):
         self.config = config
-        self.pin_model = pin.buildModelFromUrdf(str(config.urdf))
+        description = config.description
+        # mimic joints: Pinocchio's mimic joints (no coordinate of their own, driven by their master)
+        try:
+            self.pin_model = pin.buildModelFromXML(description.pinocchio_xml, mimic=bool(description.mimic))
+        except ValueError as exc:  # (Pinocchio's URDF parser: e.g. a mimic joint met before its master)
+            raise ConfigError(config.urdf, "(pinocchio)", f"Pinocchio cannot read it: {exc}"
+                              + ("; try mimic = \"lock\" in robot.toml" if description.mimic else "")) from None
         model = self.pin_model
-        if model.nq != model.nv:
+        if model.nq != model.nv:  # (read_description leaves revolute and prismatic joints only)
             raise ConfigError(config.source, "robot.urdf", "only revolute and prismatic joints are supported")
-        self.joint_names = tuple(model.names[1:])
+        self.joint_names = tuple(model.names[j] for j in range(1, model.njoints) if model.joints[j].nv > 0)
         self._idx = {name: model.joints[model.getJointId(name)].idx_v for name in self.joint_names}
         for name, value in config.armature.items():
             model.armature[self._idx[name]] = value
         self.q_home = self.q_from(config.home)
+        M = pin.crba(model, model.createData(), self.q_home)
+        for name in self.joint_names:  # a joint that moves no mass and has no armature: M is singular
+            if not M[self._idx[name], self._idx[name]] > 1e-12:
+                raise ConfigError(config.source, f"robot.armature.{name}", f"joint {name!r} moves no mass (the links "
+                                  "below it have no <inertial>): give it an armature, or lock it (lock = [...])")
 
     @classmethod
     def load(cls, path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotModel:
@@ -58,6 +74,28 @@ class RobotModel:
     def visuals(self) -> list[Visual]:
         """The URDF's visual elements with resolved meshes (for the viewer)."""
         return _robot_visuals(self)
+
+    def bounding_box(self, q: np.ndarray | None = None, visuals: list[Visual] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame (lower, upper) corners of the box around the robot's visuals at q (default: home) [m]."""
+        q = self.q_home if q is None else q
+        data = self.pin_model.createData()
+        pin.framesForwardKinematics(self.pin_model, data, q)
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.5
+        points = []
+        for v in self.visuals() if visuals is None else visuals:
+            T = data.oMf[link_frame(self.pin_model, v.link)].homogeneous @ v.origin
+            if v.shape == "mesh":
+                local = np.asarray(v.mesh.vertices)
+            else:  # the unit shape's box, scaled (cylinder: radius, radius, length; sphere: radius)
+                size = {"box": v.scale, "cylinder": v.scale * [2, 2, 1], "sphere": 2 * v.scale}[v.shape]
+                local = corners * size
+            points.append(local @ T[:3, :3].T + T[:3, 3])
+        if not points:
+            origin = np.array([data.oMf[k].translation for k in range(len(self.pin_model.frames))])
+            return origin.min(axis=0), origin.max(axis=0)
+        allp = np.vstack(points)
+        return allp.min(axis=0), allp.max(axis=0)
 
     def q_from(self, values: Mapping[str, float], base: np.ndarray | None = None) -> np.ndarray:
         """A configuration from joint-name values (others from ``base``, default 0)."""
@@ -99,12 +137,10 @@ class _MjBuilder:
     TINY_MASS = 1e-6
 
     def __init__(self, robot: RobotModel, spec):
-        import yourdfpy
 
         self.robot = robot
         self.spec = spec
-        self.urdf = yourdfpy.URDF.load(str(robot.config.urdf), load_meshes=False, build_scene_graph=False,
-                                       load_collision_meshes=False)
+        self.urdf = _parse(robot.config)
         self.links = {link.name: link for link in self.urdf.robot.links}
         self.children: dict[str, list] = {name: [] for name in self.links}
         for joint in self.urdf.robot.joints:
@@ -214,6 +250,16 @@ class _MjBuilder:
         return np.array([0.7, 0.7, 0.7, 1.0])
 
 
+def _parse(config: RobotConfig):
+    """yourdfpy's model of the cleaned URDF (no meshes loaded)."""
+    import io
+
+    import yourdfpy
+
+    return yourdfpy.URDF.load(io.StringIO(config.description.xml), load_meshes=False, build_scene_graph=False,
+                              load_collision_meshes=False)
+
+
 def _robot_mujoco_spec(robot: RobotModel):
     import mujoco
 
@@ -222,6 +268,9 @@ def _robot_mujoco_spec(robot: RobotModel):
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.autolimits = False
     _MjBuilder(robot, spec).build()
+    for joint, mimic in robot.config.description.mimic.items():  # q_joint = multiplier q_master + offset
+        eq = spec.add_equality(name=f"mimic_{joint}", type=mujoco.mjtEq.mjEQ_JOINT, name1=joint, name2=mimic.master)
+        eq.data[:5] = [mimic.offset, mimic.multiplier, 0.0, 0.0, 0.0]
     return spec
 
 
@@ -252,46 +301,86 @@ class Visual:
     mesh: object | None = None
 
 
-def _package_dirs(urdf: Path) -> list[Path]:
-    """Where ``package://name/...`` may live: the URDF's ancestors, ROS_PACKAGE_PATH, and the share
-    directory of pip-installed example-robot-data."""
+def _package_dirs(urdf: Path, extra: tuple[Path, ...] = ()) -> list[Path]:
+    """Where ``package://name/...`` may live: robot.toml's package_dirs, the URDF's ancestors,
+    ROS_PACKAGE_PATH, and the share directory of pip-installed example-robot-data."""
     import os
     import sys
 
-    dirs = list(urdf.resolve().parents)
+    dirs = list(extra) + list(urdf.resolve().parents)
     dirs += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(":") if p]
     dirs += [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
     return dirs
 
 
-def resolve_mesh_path(filename: str, urdf: Path) -> Path:
-    """A URDF mesh filename (``package://``, ``file://`` or relative) as a file path."""
+def resolve_mesh_path(filename: str, urdf: Path, package_dirs: tuple[Path, ...] = ()) -> Path:
+    """A URDF mesh filename (``package://``, ``file://`` or relative) as an existing file path."""
     if filename.startswith("file://"):
-        return Path(filename[len("file://"):])
-    if filename.startswith("package://"):
+        path = Path(filename[len("file://"):])
+    elif filename.startswith("package://"):
         rest = filename[len("package://"):]
         package, _, relative = rest.partition("/")
-        for base in _package_dirs(urdf):
-            candidate = base / package / relative
-            if candidate.is_file():
-                return candidate
-            candidate = base / relative
-            if base.name == package and candidate.is_file():
-                return candidate
-        raise ConfigError(urdf, "mesh", f"cannot resolve {filename!r}: package {package!r} not found "
-                          "next to the URDF, on ROS_PACKAGE_PATH or in example-robot-data")
-    path = Path(filename)
-    return path if path.is_absolute() else (urdf.parent / path)
+        for base in _package_dirs(urdf, package_dirs):
+            for candidate in (base / package / relative, base / relative if base.name == package else None):
+                if candidate is not None and candidate.is_file():
+                    return candidate
+        raise ConfigError(urdf, f"mesh {filename!r}", f"package {package!r} not found next to the URDF, in "
+                          "robot.toml's package_dirs, on ROS_PACKAGE_PATH or in example-robot-data; add the folder "
+                          f"that holds {package!r} to package_dirs in robot.toml")
+    else:
+        path = Path(filename)
+        path = path if path.is_absolute() else (urdf.parent / path)
+    if not path.is_file():
+        raise ConfigError(urdf, f"mesh {filename!r}", f"no such file: {path}")
+    return path
+
+
+def mesh_files(config: RobotConfig) -> list[Path]:
+    """Every visual mesh of the robot, resolved (ConfigError naming the first that is not found)."""
+    return [resolve_mesh_path(m, config.urdf, config.package_dirs) for m in config.description.meshes]
+
+
+def _mesh_parts(path: Path, scale: np.ndarray):
+    """(rgba or None, trimesh) per material of a mesh file, vertices scaled, in the mesh's frame. A part
+    without a colour of its own (STL, say) gets None: the URDF material applies."""
+    import trimesh
+
+    try:
+        loaded = trimesh.load(str(path))
+    except Exception as exc:  # trimesh raises many kinds
+        raise ConfigError(path, "(mesh)", f"trimesh cannot read it: {exc}") from None
+    if isinstance(loaded, trimesh.Scene):
+        items = []
+        for node in loaded.graph.nodes_geometry:
+            T, geometry = loaded.graph[node]
+            mesh = loaded.geometry[geometry].copy()
+            mesh.apply_transform(T)
+            items.append(mesh)
+    else:
+        items = [loaded]
+    parts = []
+    for mesh in items:
+        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+            continue
+        mesh.apply_transform(np.diag([*scale, 1.0]))
+        rgba = None
+        if mesh.visual.kind is not None:  # the file's own material or vertex colours
+            try:
+                rgba = np.asarray(mesh.visual.main_color, dtype=float) / 255.0
+            except Exception:
+                rgba = None
+        parts.append((rgba, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)))
+    return parts
 
 
 def _robot_visuals(robot: RobotModel) -> list[Visual]:
     import trimesh
-    import yourdfpy
 
-    urdf = yourdfpy.URDF.load(str(robot.config.urdf), load_meshes=False, build_scene_graph=False,
-                              load_collision_meshes=False)
+    config = robot.config
+    urdf = _parse(config)
     materials = {m.name: m for m in urdf.robot.materials}
     out: list[Visual] = []
+    merged: dict[tuple[str, tuple[float, ...]], list] = {}  # meshes of one link and colour, in the link frame
     for link in urdf.robot.links:
         for visual in link.visuals:
             origin = visual.origin if visual.origin is not None else np.eye(4)
@@ -309,15 +398,13 @@ def _robot_visuals(robot: RobotModel) -> list[Visual]:
             elif g.sphere is not None:
                 out.append(Visual(link.name, "sphere", np.full(3, g.sphere.radius), origin, rgba))
             elif g.mesh is not None:
-                path = resolve_mesh_path(g.mesh.filename, robot.config.urdf)
-                mesh = trimesh.load(str(path), force="mesh")
+                path = resolve_mesh_path(g.mesh.filename, config.urdf, config.package_dirs)
                 scale = np.ones(3) if g.mesh.scale is None else np.broadcast_to(np.asarray(g.mesh.scale, float), (3,))
-                if material is None or material.color is None:
-                    try:  # the mesh file's own colour
-                        rgba = np.asarray(mesh.visual.main_color, dtype=float) / 255.0
-                    except Exception:
-                        pass
-                out.append(Visual(link.name, "mesh", scale.copy(), origin, rgba, mesh))
+                for own, mesh in _mesh_parts(path, scale):
+                    mesh.apply_transform(origin)
+                    colour = tuple(np.round(own if own is not None else rgba, 4))
+                    merged.setdefault((link.name, colour), []).append(mesh)
+    for (link, colour), meshes in merged.items():
+        mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+        out.append(Visual(link, "mesh", np.ones(3), np.eye(4), np.array(colour), mesh))
     return out
-
-

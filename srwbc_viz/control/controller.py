@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from srwbc_viz.control import kernel
 from srwbc_viz.control.diagnostics import Decomposition, StepDiagnostics, StepResult
-from srwbc_viz.control.dynamics import RobotDynamics
+from srwbc_viz.control.dynamics import RobotDynamics, link_frame
 from srwbc_viz.control.hierarchy import Hierarchy
 from srwbc_viz.control.params import CONTROLLER_PARAMETERS, ControllerParams
 from srwbc_viz.control.references import References
@@ -72,6 +72,7 @@ class Controller:
         ws = self.workspace
         h.fill_layout(ws)
         h.fill_layout(self._aux_ws)
+        ws.frames_given[0] = self._aux_ws.frames_given[0] = self.dyn.mimic
         self.offsets = ws.off
         for i, t in enumerate(h.tasks):
             s = h.block(i)
@@ -81,7 +82,7 @@ class Controller:
         self.schedule = ThresholdSchedule([t.spec for t in h.tasks], self.params, ws.delta, ws.width)
         self.references = References(h.tasks, ws.off, ws)
         self._mode = TRANSITION_MODES[self.params.transition]
-        self._link_frame = {f.name: model.getFrameId(f.name) for f in model.frames}
+        self._link_frame = {f.name: link_frame(model, f.name) for f in model.frames}
         self._t_prev: float | None = None
         self._forces_set = False
         self._dq_last = np.zeros(self.n)

@@ -10,7 +10,14 @@ import pinocchio as pin
 from srwbc_viz.control import kernel
 from srwbc_viz.errors import InvalidTask
 
-__all__ = ["RobotDynamics"]
+__all__ = ["RobotDynamics", "link_frame"]
+
+
+def link_frame(model: pin.Model, name: str) -> int:
+    """The frame id of a link (its BODY frame when a joint has the same name), else of any frame so named."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return model.getFrameId(name, pin.FrameType.BODY)
+    return model.getFrameId(name)
 
 
 class RobotDynamics:
@@ -45,7 +52,7 @@ class RobotDynamics:
             if not model.existFrame(name):
                 frames = ", ".join(f.name for f in model.frames)
                 raise InvalidTask(f"frame {name!r} is not in the model; frames: {frames}")
-            self.frame_ids.append(model.getFrameId(name))
+            self.frame_ids.append(link_frame(model, name))
         nf = len(self.frame_ids)
         self.support = np.zeros((nf, self.n), dtype=np.int64)  # joints moving each frame
         for f, fid in enumerate(self.frame_ids):
@@ -67,8 +74,11 @@ class RobotDynamics:
         self.M = data.M.T if self._full_M else np.zeros((self.n, self.n))
         self.C = data.C
         self.g = data.g
-        self.Jw = data.J  # joints' Jacobians in the WORLD convention and their time variation
-        self.dJw = data.dJ
+        # Mimic joints (Pinocchio's, no coordinate of their own) give data.J a column each: the frame Jacobians
+        # are then Pinocchio's own (mimic columns folded onto their masters), not the kernels' transform of data.J.
+        self.mimic = getattr(model, "nvExtended", model.nv) > model.nv
+        self.Jw = data.J if not self.mimic else np.zeros((6, self.n))  # joints' WORLD Jacobians, their time variation
+        self.dJw = data.dJ if not self.mimic else np.zeros((6, self.n))
         self.J6 = np.zeros((nf, 6, self.n))
         self.dJ6 = np.zeros((nf, 6, self.n))
         self.T = np.zeros((nf, 4, 4))  # T_world_frame; R and p are views into it
@@ -144,6 +154,13 @@ class RobotDynamics:
         model, data = self.model, self.data
         for k, fid in enumerate(self.frame_ids):  # only the task frames, one copy each
             self.T[k] = pin.updateFramePlacement(model, data, fid).homogeneous
+        if self.mimic:
+            lwa = pin.LOCAL_WORLD_ALIGNED
+            for k, fid in enumerate(self.frame_ids):
+                self.J6[k] = pin.getFrameJacobian(model, data, fid, lwa)
+                if with_dot:
+                    self.dJ6[k] = pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
+            return
         if jacobians:
             kernel.frame_jacobians(self.Jw, self.dJw, self._zeros if dq is None else dq, self.p, self.support,
                                    self.J6, self.dJ6, with_dot)

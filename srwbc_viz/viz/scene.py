@@ -11,6 +11,7 @@ import pinocchio as pin
 import trimesh
 import viser
 
+from srwbc_viz.control.dynamics import link_frame
 from srwbc_viz.model import RobotModel
 
 __all__ = ["FORCE_SCALE", "TORQUE_SCALE", "RobotScene", "rotmat_to_wxyz"]
@@ -59,7 +60,7 @@ class RobotScene:
         model = robot.pin_model
         self.data = model.createData()
         self.visuals = robot.visuals()
-        link_ids = {v.link: model.getFrameId(v.link) for v in self.visuals}
+        link_ids = {v.link: link_frame(model, v.link) for v in self.visuals}
         self._groups = []  # (handle, frame ids, origins R, origins p)
         for shape, unit in _UNIT_MESHES.items():
             items = [v for v in self.visuals if v.shape == shape]
@@ -154,7 +155,7 @@ class RobotScene:
         """World position of a link's frame at configuration q."""
         model = self.robot.pin_model
         pin.framesForwardKinematics(model, self.data, q)
-        return self.data.oMf[model.getFrameId(link)].translation.copy()
+        return self.data.oMf[link_frame(model, link)].translation.copy()
 
     def remove(self) -> None:
         for handle, *_ in self._groups:

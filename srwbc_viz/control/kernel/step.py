@@ -26,7 +26,8 @@ def step(w, q, dq, mode, dt, rate_limit, history, nsc):
         mode: SMOOTH, HARD or DLS. dt, rate_limit, history: as in ``differentiate_jsharp``.
         nsc: null-space compliance (30) on the last level.
     """
-    frame_jacobians(w.Jw, w.dJw, dq, w.T[:, :3, 3], w.support, w.J6, w.dJ6, True)
+    if w.frames_given[0] == 0:
+        frame_jacobians(w.Jw, w.dJw, dq, w.T[:, :3, 3], w.support, w.J6, w.dJ6, True)
     gather_rows(w, True)
     task_errors(w, q)
     decompose(w, mode)

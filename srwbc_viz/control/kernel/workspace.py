@@ -80,6 +80,7 @@ LAYOUT: tuple[Field, ...] = (
     Field("dyn_on", "i8", ("r",), "1 where F_comp^dyn (23d) is on"),
     Field("frame_src", "i8", ("f",), "row of the frame Jacobians (6·frame + axis) of each frame-task row"),
     Field("frame_dst", "i8", ("f",), "stacked row it goes to"),
+    Field("frames_given", "i8", (1,), "1: J6, dJ6 come from Pinocchio (mimic joints); the step keeps them"),
     # ---- Pinocchio's terms and the task frames (bound: views of RobotDynamics' arrays)
     Field("M", "f8", ("n", "n"), "joint-space inertia (armature included)", bound=True),
     Field("C", "f8", ("n", "n"), "Coriolis matrix with Ṁ = C + Cᵀ (column-major)", bound=True),

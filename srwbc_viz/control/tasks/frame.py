@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from srwbc_viz.control import kernel
+from srwbc_viz.control.dynamics import link_frame
 from srwbc_viz.control.tasks.base import Task
 from srwbc_viz.errors import InvalidParameter, InvalidTask
 
@@ -96,7 +97,7 @@ class FrameTask(Task):
 
     def bind(self, model: pin.Model, frame_slots: Mapping[str, int]) -> None:
         self.slot = frame_slots[self.frame]
-        self.parent_joint = int(model.frames[model.getFrameId(self.frame)].parentJoint)
+        self.parent_joint = int(model.frames[link_frame(model, self.frame)].parentJoint)
 
     def jacobian(self, dyn, out: np.ndarray) -> None:
         out[:] = dyn.J6[self.slot][self.rows, :]
@@ -197,6 +198,13 @@ class RotationTask(FrameTask):
     def pack_reference(self, position, vec, rot):
         rot[:] = position
 
+    @classmethod
+    def reference_path(cls, times, positions):
+        """Geodesics between the rotations (ω in world axes), C², at rest at each key."""
+        from srwbc_viz.control.trajectory import RotationPath
+
+        return RotationPath(times, positions)
+
     def _collocated(self, dyn, force, torque, point):
         return self._moment(dyn, force, torque, point)
 
@@ -214,6 +222,13 @@ class PlatformPoseTask(FrameTask):
     @property
     def coordinate_names(self) -> tuple[str, ...]:
         return ("x", "y", "yaw")
+
+    @classmethod
+    def reference_path(cls, times, positions):
+        """A spline through (x, y, yaw), the yaw unwrapped (the shorter way between keys)."""
+        values = np.array([np.asarray(p, dtype=float) for p in positions])
+        values[:, 2] = np.unwrap(values[:, 2])
+        return super().reference_path(times, values)
 
     @classmethod
     def error_norm(cls, error):

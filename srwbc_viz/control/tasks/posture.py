@@ -114,7 +114,7 @@ class PostureTask(Task):
         return tuple(self.joints) if self.joints is not None else super().coordinate_names
 
     def bind(self, model: pin.Model, frame_slots: Mapping[str, int]) -> None:
-        names = list(model.names)[1:]
+        names = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv > 0]  # (not mimic joints)
         joints = self.joints if self.joints is not None else tuple(names)
         if len(joints) != self.dim:
             raise InvalidTask(f"task {self.name!r}: dimension {self.dim} does not match {len(joints)} joints")
