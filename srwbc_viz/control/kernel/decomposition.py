@@ -30,7 +30,7 @@ from srwbc_viz.control.kernel.linalg import cholesky, lower_inverse, range_basis
 __all__ = ["DLS", "HARD", "RANK_RTOL", "SMALL_LEVEL", "SMOOTH", "activation", "decompose"]
 
 SMOOTH, HARD, DLS = 0, 1, 2
-#: σ below RANK_RTOL·σ_max of its level counts as zero (numerical rank).
+#: σ below RANK_RTOL·max(σ_max, the level's largest row norm of Ĵ⁰ᵢ) counts as zero (numerical rank).
 RANK_RTOL = 1e-9
 #: Levels up to this dimension are decomposed directly (mᵢ rows); larger ones (the posture level) in
 #: an orthonormal basis of range(Pᵢ₋₁), of dimension d = rank(Pᵢ₋₁), when d < mᵢ.
@@ -106,6 +106,17 @@ def decompose(w, mode):
         m = off[i + 1] - o
         d = range_basis(P, QT) if m > SMALL_LEVEL else n
         p = 0
+        # numerical rank: σ below RANK_RTOL of the level's own scale (its largest row of Ĵ⁰ᵢ, before the
+        # projection) is zero. (Relative to σ_max alone, a level whose directions the levels above took
+        # entirely would keep its ~1e-16 round-off as "directions".)
+        scale = 0.0
+        for a in range(m):
+            acc = 0.0
+            for c in range(n):
+                acc += Jh0[o + a, c] * Jh0[o + a, c]
+            if acc > scale:
+                scale = acc
+        scale = np.sqrt(scale)
         if d < m:
             # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
             # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
@@ -128,7 +139,7 @@ def decompose(w, mode):
                     X[c, a] = acc
             svd_rows(X, d, m, Rm, w)
             for j in range(d):
-                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
+                if w[j] <= RANK_RTOL * max(w[0], scale) or w[j] == 0.0:
                     break
                 sig[o + j] = w[j]
                 for a in range(m):
@@ -164,7 +175,7 @@ def decompose(w, mode):
                 for j in range(m):
                     Rwarm[o + a, o + j] = Rm[a, j]
             for j in range(m):
-                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
+                if w[j] <= RANK_RTOL * max(w[0], scale) or w[j] == 0.0:
                     break
                 sig[o + j] = w[j]
                 for a in range(m):
