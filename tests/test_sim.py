@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from srwbc_viz.config import REPO_ROOT
@@ -288,3 +289,64 @@ def test_a_folder_named_like_a_scenario_does_not_hide_it(tmp_path, monkeypatch):
     assert load_scenario("sim1").name == "sim1"
     with pytest.raises(ConfigError, match="is a folder"):
         load_scenario(tmp_path / "sim1" / "")
+
+
+def test_cartesian_targets_are_reached_through_a_c2_reference(tmp_path):
+    """[[reference.target]]: the right TCP's position and orientation references run from their pose at t = 0
+    through the waypoints at their times, C² (velocity and acceleration continuous, at rest at each key); the
+    TCP gets there."""
+    from srwbc_viz.urdf import rpy_matrix
+
+    e0 = Engine(load_scenario("free"))
+    e0.step()
+    p0 = e0.controller.reference("right_tcp_position").position.copy()
+    R0 = e0.controller.reference("right_tcp_orientation").position.copy()
+    target = p0 + np.array([0.06, -0.04, 0.05])
+    rpy = (0.0, 0.3, 0.2)
+    path = tmp_path / "targets.toml"
+    path.write_text(f'''[scenario]
+name = "targets"
+robot = "{REPO_ROOT / 'static_config' / 'robot.toml'}"
+controller = "{REPO_ROOT / 'static_config' / 'controller.toml'}"
+[[reference.target]]
+t = 1.0
+task = "right_tcp_position"
+position = {target.tolist()}
+[[reference.target]]
+t = 1.5
+task = "right_tcp_orientation"
+rpy = {list(rpy)}
+''')
+    e = Engine(load_scenario(path))
+    vel, acc = [], []
+    for _ in range(3000):
+        e.step()
+        r = e.controller.reference("right_tcp_position")
+        vel.append(r.velocity.copy())
+        acc.append(r.acceleration.copy())
+    ref = e.controller.reference("right_tcp_position")
+    assert np.allclose(ref.position, target, atol=1e-12) and np.allclose(ref.velocity, 0.0)
+    assert np.allclose(e.controller.reference("right_tcp_orientation").position, rpy_matrix(*rpy), atol=1e-9)
+    v, a = np.array(vel), np.array(acc)
+    assert np.abs(np.diff(v, axis=0) - 0.5e-3 * (a[1:] + a[:-1])).max() < 1e-6  # ẋ_des integrates ẍ_des
+    assert np.abs(np.diff(a, axis=0)).max() < 0.01 and np.abs(a).max() > 0.1  # ẍ_des continuous (C²), moving
+    assert np.allclose(v[1000], 0.0) and np.allclose(a[[0, 1000]], 0.0, atol=1e-9)  # at rest at t = 0 and the key
+    assert np.linalg.norm(e.world.link_pose("right_tcp")[0] - target) < 1e-3
+    R = e.world.link_pose("right_tcp")[1]
+    assert np.linalg.norm(pin.log3(R @ rpy_matrix(*rpy).T)) < 2e-3
+    assert not np.allclose(R0, rpy_matrix(*rpy))
+
+
+@pytest.mark.parametrize("text, key, reason", [
+    ('[[reference.target]]\nt = 1.0\ntask = "posture"\nposition = [0, 0, 0]\n', "reference.target[1].task", "no pose"),
+    ('[[reference.target]]\nt = 1.0\ntask = "right_tcp_position"\n', "reference.target[1].t", "needs position"),
+    ('[[reference.target]]\nt = 1.0\ntask = "right_tcp_orientation"\nrpy = [0, 0]\n', "reference.target[1].rpy",
+     "expected 3 numbers"),
+])
+def test_cartesian_target_mistakes_name_file_and_key(tmp_path, text, key, reason):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[scenario]\nname = "x"\nrobot = "{REPO_ROOT / "static_config" / "robot.toml"}"\n'
+                    f'controller = "{REPO_ROOT / "static_config" / "controller.toml"}"\n' + text)
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(f"{path}: {key}: ") and reason in str(err.value), str(err.value)

@@ -214,6 +214,8 @@ class Engine:
         self.springs: dict[str, _Spring] = {}
         self.targets: dict[str, np.ndarray] = {}
         self._refs_static = False
+        self._paths = self._target_paths()
+        self._paths_end = max((w[-1].t for w in sc.targets.values()), default=0.0)
         self.q_adm = q0[self.platform_idx].copy()
         self.v_adm = dq_ref[self.platform_idx].copy()
         self._tau_applied = np.zeros(self.n)
@@ -306,12 +308,38 @@ class Engine:
         return list(self.wrenches) + list(self.springs)
 
     # ------------------------------------------------------------------------------------ step
-    def _references(self, t: float) -> None:
-        """Task references: forward kinematics of q_ref(t), then the commanded targets."""
+    def _target_paths(self) -> dict[int, object]:
+        """Per level with Cartesian waypoints in the scenario: its C² path from its pose at t = 0."""
         ctrl = self.controller
-        if not self._refs_static:  # once q_ref is constant for good, its references are set once
+        if not self.scenario.targets:
+            return {}
+        ctrl.set_references_from_configuration(*self.trajectory(0.0))
+        paths = {}
+        for name, waypoints in self.scenario.targets.items():
+            i = ctrl.index(name)
+            task = ctrl.tasks[i]
+            start = ctrl.reference(i).position
+            p, R = task.target_pose(start, np.zeros(3), np.eye(3))
+            times, refs = [0.0], [start]
+            for w in waypoints:
+                p = np.asarray(w.position) if w.position is not None else p
+                R = np.asarray(w.rotation) if w.rotation is not None else R
+                ref = task.reference_from_pose(p, R)
+                times.append(w.t)
+                refs.append(ref)
+                p, R = task.target_pose(ref, p, R)
+            paths[i] = task.reference_path(times, refs)
+        return paths
+
+    def _references(self, t: float) -> None:
+        """Task references: forward kinematics of q_ref(t), the scenario's Cartesian paths, then the
+        commanded targets."""
+        ctrl = self.controller
+        if not self._refs_static:  # once q_ref and the paths are constant for good, references are set once
             ctrl.set_references_from_configuration(*self.trajectory(t))
-            self._refs_static = self.trajectory.static(t)
+            for i, path in self._paths.items():
+                ctrl.set_reference(i, *path(t), validate=False)
+            self._refs_static = self.trajectory.static(t) and t >= self._paths_end
         for name, position in self.targets.items():
             ctrl.set_reference(ctrl.index(name), position, validate=False)
 
@@ -393,8 +421,27 @@ class Engine:
         elif dq_max > cfg.max_velocity:
             _q, dqp = self.world.state()
             k = int(np.argmax(np.abs(dqp)))
-            self.diverged = (f"velocity of {self.robot.joint_names[k]} is {dqp[k]:.4g}, beyond the limit "
-                             f"±{cfg.max_velocity:g} at t = {self.t:.3f} s")
+            joint = self.robot.joint_names[k]
+            self.diverged = (f"velocity of {joint} is {dqp[k]:.4g}, beyond the limit ±{cfg.max_velocity:g} at "
+                             f"t = {self.t:.3f} s{self._armature_hint(joint)}")
+        if self.diverged and self.t < 1.0 and "velocity" not in self.diverged:
+            self.diverged += self._armature_hint()
+
+    def _armature_hint(self, joint: str | None = None) -> str:
+        """Why a run diverges at once, if the reason is the damping at 1 ms (srwbc_viz.check)."""
+        from srwbc_viz.check import needed_armature
+
+        try:
+            need = needed_armature(self.robot, [t.spec for t in self.controller.tasks], self.robot.q_home, self.dt)
+        except Exception:  # the hint must never hide the divergence itself
+            return ""
+        short = {j: v for j, v in need.items() if v > self.robot.config.armature.get(j, 0.0) * (1 + 1e-9)}
+        if not short:
+            return ""
+        order = sorted(short, key=lambda j: j != joint)  # the joint that diverged first
+        shown = ", ".join(f"{j} ≥ {short[j]:g}" for j in order[:4])
+        return (f" — the damping is unstable at {self.dt * 1e3:g} ms with this armature: raise it in "
+                f"{self.robot.config.source.name} [robot.armature] ({shown}; srwbc-viz check says more)")
 
     # ------------------------------------------------------------------------------- publishing
     def snapshot(self) -> Snapshot:

@@ -15,6 +15,10 @@ Format (see ``static_config/scenarios/*.toml``)::
     [[reference.keyframe]]  t = ..., joints = {joint = value}  (absolute values; each joint follows
                             a C² curve through the keys that list it, at rest at its first and last
                             key; list a joint again to hold it)
+    [[reference.target]]    t = ..., task = "...", position = [x, y, z] and/or rpy = [r, p, y] or
+                            quaternion = [w, x, y, z] (world frame): a Cartesian waypoint of a task; its
+                            reference runs C² from its pose at t = 0 through its waypoints
+                            (``Task.reference_path``) instead of following the joint keyframes
     [reference.platform_circle]  radius, period, start, ramp, end
     [[event]]       t = ..., and one of: disable / enable = "task", wrench = {id, link, force,
                     torque, point} (with optional until = t_end), clear_wrench = "id",
@@ -46,10 +50,11 @@ from srwbc_viz.config import (
     read_toml,
 )
 from srwbc_viz.control.params import TASK_PARAMETERS
+from srwbc_viz.control.trajectory import Spline
 from srwbc_viz.errors import ConfigError
 from srwbc_viz.sim.commands import ApplyWrench, ClearWrench, Command, SetEnabled, SetThreshold, SetTransition
 
-__all__ = ["SCENARIOS", "JointTrajectory", "PlatformCircle", "Scenario", "TimedCommand", "list_scenarios",
+__all__ = ["SCENARIOS", "JointTrajectory", "PlatformCircle", "Scenario", "TimedCommand", "Waypoint", "list_scenarios",
            "load_scenario"]
 
 SCENARIOS = STATIC_CONFIG / "scenarios"
@@ -112,51 +117,9 @@ class PlatformCircle:
         return pos, vel, acc
 
 
-class _Spline:
-    """C² interpolation through (times, values): quintic Hermite segments with Catmull-Rom velocities
-    and three-point accelerations at interior keys, zero velocity and acceleration at the first and
-    last key, held outside — so starting and stopping are C² as well."""
-
-    def __init__(self, times, values):
-        self.times = np.asarray(times, dtype=float)
-        y = np.atleast_2d(np.asarray(values, dtype=float))
-        self.values = y
-        K = len(self.times)
-        if K < 2:
-            return
-        h = np.diff(self.times)
-        v = np.zeros_like(y)
-        a = np.zeros_like(y)
-        for k in range(1, K - 1):
-            v[k] = (y[k + 1] - y[k - 1]) / (h[k - 1] + h[k])
-            a[k] = 2 * ((y[k + 1] - y[k]) / h[k] - (y[k] - y[k - 1]) / h[k - 1]) / (h[k - 1] + h[k])
-        dy = y[1:] - y[:-1]
-        v0, v1, a0, a1 = v[:-1] * h[:, None], v[1:] * h[:, None], a[:-1] * h[:, None] ** 2, a[1:] * h[:, None] ** 2
-        # per segment, in s = (t − tₖ)/hₖ: q = Σ cᵢ sⁱ
-        self._c = np.stack([y[:-1], v0, a0 / 2, 10 * dy - 6 * v0 - 4 * v1 - (3 * a0 - a1) / 2,
-                            -15 * dy + 8 * v0 + 7 * v1 + (3 * a0 - 2 * a1) / 2,
-                            6 * dy - 3 * (v0 + v1) - (a0 - a1) / 2])
-        self._h = h
-
-    def __call__(self, t: float):
-        m = self.values.shape[1]
-        if len(self.times) < 2 or t <= self.times[0]:
-            return self.values[0].copy(), np.zeros(m), np.zeros(m)
-        if t >= self.times[-1]:
-            return self.values[-1].copy(), np.zeros(m), np.zeros(m)
-        k = int(np.searchsorted(self.times, t, side="right") - 1)
-        h = self._h[k]
-        x = (t - self.times[k]) / h
-        c = self._c[:, k]
-        q = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * c[5]))))
-        dq = (c[1] + x * (2 * c[2] + x * (3 * c[3] + x * (4 * c[4] + x * 5 * c[5])))) / h
-        ddq = (2 * c[2] + x * (6 * c[3] + x * (12 * c[4] + x * 20 * c[5]))) / (h * h)
-        return q, dq, ddq
-
-
 @nb.njit(cache=True, nogil=True)
 def _evaluate(t, knots, widths, coeffs, nknots, first, last, q, dq, ddq):  # pragma: no cover - compiled
-    """Each joint's quintic segment at t (the packed form of ``_Spline.__call__``)."""
+    """Each joint's quintic segment at t (the packed form of ``Spline.__call__``)."""
     for j in range(q.shape[0]):
         K = nknots[j]
         if K < 2 or t <= knots[j, 0] or t >= knots[j, K - 1]:
@@ -198,7 +161,7 @@ class JointTrajectory:
         self._splines = []  # (joint indices, spline) per group of joints sharing key times
         for times, joints in groups.items():
             values = [self.start[joints]] + [np.array([dict(keys[j])[t] for j in joints]) for t in times]
-            self._splines.append((np.array(joints), _Spline((0.0, *times), values)))
+            self._splines.append((np.array(joints), Spline((0.0, *times), values)))
         self.end = max((t for ks in keys.values() for t, _ in ks), default=0.0)
         # The same curves packed per joint for the compiled evaluation (one call per step instead of
         # a few dozen small NumPy operations per group): knot times padded with +inf, segment
@@ -223,7 +186,7 @@ class JointTrajectory:
                     self._coeffs[j, :K - 1] = sp._c[:, :, col].T
 
     @property
-    def splines(self) -> tuple[tuple[np.ndarray, _Spline], ...]:
+    def splines(self) -> tuple[tuple[np.ndarray, Spline], ...]:
         """(joint indices, their C² spline) per group of joints sharing key times (what the compiled
         evaluation packs)."""
         return tuple(self._splines)
@@ -247,6 +210,16 @@ class JointTrajectory:
             dq[ix] += vel
             ddq[ix] += acc
         return q, dq, ddq
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A Cartesian target of a task at time t: a position [m] and/or a rotation matrix (what is not given
+    stays as at the previous waypoint)."""
+
+    t: float
+    position: tuple[float, float, float] | None = None
+    rotation: tuple[tuple[float, ...], ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -274,6 +247,8 @@ class Scenario:
         counterfactual_without: Wrench ids of a counterfactual run ([analysis] in the file): the
             headless run also simulates the scenario without them, so the analysis can tell their
             effect apart from everything else that moves.
+        targets: Cartesian waypoints per task name ([[reference.target]]): the task's reference goes from its
+            pose at t = 0 through them, C² (``Task.reference_path``), instead of following q_ref.
     """
 
     source: Path
@@ -288,6 +263,7 @@ class Scenario:
     offset: Mapping[str, float]
     events: tuple[TimedCommand, ...]
     counterfactual_without: tuple[str, ...] = ()
+    targets: Mapping[str, tuple[Waypoint, ...]] = dataclasses.field(default_factory=dict)
 
     def without_wrenches(self, ids) -> Scenario:
         """The same scenario without the wrench events of ``ids`` (a counterfactual run isolates
@@ -316,9 +292,27 @@ class Scenario:
         return np.array([self.offset.get(j, 0.0) for j in joint_names])
 
 
-def list_scenarios() -> list[str]:
-    """Names of the scenarios shipped in static_config/scenarios."""
-    return sorted(p.stem for p in SCENARIOS.glob("*.toml"))
+def list_scenarios(folder: str | Path | None = None, robot: str | Path | None = None) -> list[str]:
+    """Names of the scenarios shipped in static_config/scenarios, or (``folder``) the paths of the scenario
+    files in a folder; with ``robot``, only those of that robot file."""
+    if folder is None:
+        found = sorted(SCENARIOS.glob("*.toml"))
+    else:
+        found = sorted(Path(folder).glob("*.toml"))
+    out = []
+    for p in found:
+        try:
+            data = read_toml(p)
+        except ConfigError:
+            continue
+        if "scenario" not in data:
+            continue
+        if robot is not None:
+            robot_file = data["scenario"].get("robot", str(STATIC_CONFIG / "robot.toml"))
+            if (p.parent / str(robot_file)).resolve() != Path(robot).resolve():
+                continue
+        out.append(p.stem if folder is None else str(p))
+    return out
 
 
 def resolve_scenario(name_or_path: str | Path) -> Path:
@@ -343,7 +337,11 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
         controller: Further overrides of [controller] keys (e.g. ``{"activation_width_ratio": 0.3}``).
     """
     path = resolve_scenario(name_or_path)
-    top = Table(read_toml(path), path, "")
+    data = read_toml(path)
+    if "robot" in data and "scenario" not in data:  # a robot file: free play with its default hierarchy
+        data = {"scenario": {"name": "free", "description": "Hold the home pose.", "robot": path.name,
+                             "controller": str(_default_controller(path, data))}}
+    top = Table(data, path, "")
     s = top.table("scenario")
     name = s.string("name", path.stem)
     description = s.string("description", "")
@@ -352,7 +350,7 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
     controller_path = (path.parent / s.string("controller", str(STATIC_CONFIG / "controller.toml"))).resolve()
     s.finish()
     robot = load_robot(robot_path)
-    joints = robot.urdf_info.joints
+    joints = robot.description.joints
 
     overrides = {"controller": {**dict(top.raw("controller", {})), **(controller or {})},
                  "task": dict(top.raw("task", {}))}
@@ -400,6 +398,7 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
             last_t[j] = t
         keyframes.append((t, values))
         kt.finish()
+    targets = _targets(ref, controller)
     circle = None
     if ref.has("platform_circle"):
         c = ref.table("platform_circle")
@@ -434,7 +433,63 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
             raise analysis.error("counterfactual_without", f"{wid!r} is not a wrench of this scenario; "
                                  f"wrenches: {', '.join(sorted(wrench_ids)) or 'none'}")
     return Scenario(path, name, description, duration, robot, controller, start, tuple(keyframes), circle,
-                    offset, tuple(events), tuple(counterfactual))
+                    offset, tuple(events), tuple(counterfactual), targets)
+
+
+def _default_controller(robot_file: Path, data: dict) -> Path:
+    """The controller file a robot file names (``[robot] controller``), else controller.toml beside it."""
+    named = data.get("robot", {}).get("controller") if isinstance(data.get("robot"), dict) else None
+    candidate = robot_file.parent / (named if isinstance(named, str) else "controller.toml")
+    if not candidate.is_file():
+        raise ConfigError(robot_file, "robot.controller", f"no controller file {str(candidate)!r}: name one "
+                          "(controller = \"...\") or run `srwbc-viz init` to write one")
+    return candidate.resolve()
+
+
+def _targets(ref: Table, controller: ControllerConfig) -> dict[str, tuple[Waypoint, ...]]:
+    """[[reference.target]]: t, task, and position = [x, y, z] and/or rpy = [roll, pitch, yaw] or
+    quaternion = [w, x, y, z] (world frame)."""
+    from srwbc_viz.control import Task
+    from srwbc_viz.urdf import rpy_matrix
+
+    raw = ref.raw("target", [])
+    if not isinstance(raw, list):
+        raise ref.error("target", "expected an array of [[reference.target]] tables")
+    specs = {t.name: t for t in controller.tasks}
+    out: dict[str, list[Waypoint]] = {}
+    for k, item in enumerate(raw, 1):
+        tt = Table(item, ref.file, f"reference.target[{k}]")
+        t = tt.number("t", check=positive, allowed="> 0 [s], increasing for each task")
+        task = tt.string("task")
+        if task not in specs:
+            raise tt.error("task", f"{task!r} is not a task; tasks: {', '.join(specs)}")
+        if Task.from_spec(specs[task]).reference_from_pose(np.zeros(3), np.eye(3)) is None:
+            raise tt.error("task", f"task {task!r} ({specs[task].kind}) has no pose to target; give it joint keyframes")
+
+        position, rpy, quat = (_vector(tt, key, size) for key, size in (("position", 3), ("rpy", 3), ("quaternion", 4)))
+        if rpy is not None and quat is not None:
+            raise tt.error("quaternion", "give rpy or quaternion, not both")
+        rotation = None
+        if rpy is not None:
+            rotation = rpy_matrix(*rpy)
+        elif quat is not None:
+            norm = np.linalg.norm(quat)
+            if norm == 0:
+                raise tt.error("quaternion", "the quaternion is zero")
+            w, x, y, z = quat / norm
+            rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                                 [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                                 [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        if position is None and rotation is None:
+            raise tt.error("t", "a target needs position = [x, y, z] and/or rpy = [...] or quaternion = [...]")
+        previous = out.get(task, [])
+        if previous and t <= previous[-1].t:
+            raise tt.error("t", f"{t:g} s must be later than the previous target of {task} ({previous[-1].t:g} s)")
+        tt.finish()
+        out.setdefault(task, []).append(Waypoint(
+            t, None if position is None else tuple(float(v) for v in position),
+            None if rotation is None else tuple(tuple(float(v) for v in row) for row in rotation)))
+    return {task: tuple(ws) for task, ws in out.items()}
 
 
 _ACTIONS = ("disable", "enable", "wrench", "clear_wrench", "threshold", "transition")
@@ -471,8 +526,8 @@ def _event(e: Table, tasks: list[str], robot: RobotConfig) -> list[TimedCommand]
         w = e.table("wrench")
         wid = w.string("id")
         link = w.string("link")
-        if link not in robot.urdf_info.links:
-            raise w.error("link", f"{link!r} is not a link; links: {', '.join(robot.urdf_info.links)}")
+        if link not in robot.description.links:
+            raise w.error("link", f"{link!r} is not a link; links: {', '.join(robot.description.links)}")
 
         def vec(key: str) -> tuple[float, float, float]:
             value = w.raw(key, [0.0, 0.0, 0.0])
@@ -490,6 +545,16 @@ def _event(e: Table, tasks: list[str], robot: RobotConfig) -> list[TimedCommand]
         raise e.error("until", "only wrench events have an end time")
     e.finish()
     return out
+
+
+def _vector(table: Table, key: str, size: int) -> np.ndarray | None:
+    """An optional array of ``size`` finite numbers."""
+    value = table.raw(key, None)
+    if value is None:
+        return None
+    if not isinstance(value, list) or len(value) != size:
+        raise table.error(key, f"expected {size} numbers")
+    return np.array([_checked(table, key, v) for v in value])
 
 
 def _checked(table: Table, key: str, value) -> float:

@@ -298,6 +298,14 @@ class Task:
         taken from the current anchor pose (``position``, ``rotation``)."""
         return position, rotation
 
+    @classmethod
+    def reference_path(cls, times, positions):
+        """A C² path through reference positions at times (at rest at its ends, held outside): a callable
+        t ↦ (x_des, ẋ_des, ẍ_des). Vector coordinates: a spline through the values."""
+        from srwbc_viz.control.trajectory import Spline
+
+        return Spline(times, np.array([np.asarray(p, dtype=float) for p in positions]))
+
     def pack_reference(self, position, vec: np.ndarray, rot: np.ndarray) -> None:
         """Write the reference position where the kernels read it: ``vec`` (m,) or ``rot`` (3, 3)."""
         vec[:] = position
