@@ -1,10 +1,11 @@
-"""Command line: ``srwbc-viz serve | run | bench``."""
+"""Command line: ``srwbc-viz serve | run | compare | sweep | init | check | bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -27,12 +28,27 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _checked_scenario(name_or_path: str, **kw):
+    """The scenario, loaded and checked (srwbc_viz.check) in this process: a problem is one line and exit
+    code 2 here, never a traceback from the loop process."""
+    from srwbc_viz.check import run_checks
+    from srwbc_viz.sim.scenario import load_scenario
+
+    scenario = load_scenario(name_or_path, **kw)
+    run_checks(scenario, sys.stderr)
+    return scenario
+
+
 def _serve(args: argparse.Namespace) -> int:
     import signal
 
     from srwbc_viz.viz.app import App
 
-    app = App(host=args.host, port=args.port, scenario=args.scenario, sensing=args.sensing)
+    if args.robot and args.scenario:
+        raise SrwbcError("give --robot or --scenario, not both")
+    scenario = args.robot or args.scenario or "free"
+    _checked_scenario(scenario)
+    app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing)
     signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
     print(f"srwbc-viz: serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)", flush=True)
     try:
@@ -46,9 +62,8 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from srwbc_viz.sim.headless import run_scenario
-    from srwbc_viz.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, transition=args.transition)
+    scenario = _checked_scenario(args.scenario, transition=args.transition)
     if args.duration is not None and not args.duration > 0:
         raise SrwbcError(f"--duration must be > 0 s, got {args.duration}")
     _log, metrics = run_scenario(scenario, args.out, duration=args.duration, sensing=args.sensing,
@@ -121,13 +136,41 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    from srwbc_viz.init import init_robot
+
+    result = init_robot(args.urdf, args.out, base=args.base, tcp=tuple(args.tcp or ()), lock=tuple(args.lock or ()),
+                        mimic=args.mimic, name=args.name, inertia=args.inertia)
+    print(f"wrote {result.robot}, {result.controller}, {result.scenario}")
+    print(f"end-effectors: {', '.join(result.end_effectors)}; home from {result.home_from}"
+          + (f"; locked {len(result.locked)} joints" if result.locked else ""))
+    print(f"next: srwbc-viz check {result.scenario}   |   srwbc-viz serve --robot {result.robot}   |   "
+          f"srwbc-viz run {result.scenario} --out runs/{Path(args.out).name}")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from srwbc_viz.check import check_scenario
+    from srwbc_viz.sim.scenario import load_scenario
+
+    report = check_scenario(load_scenario(args.scenario))
+    print(report.text())
+    if report.errors:
+        print(f"srwbc-viz: {report.errors[0]}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     s = sub.add_parser("serve", help="the interactive simulation in the browser (what app.py runs)")
     s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080); a busy port is an error")
-    s.add_argument("--scenario", default="free", help="scenario to start with (default free)")
+    s.add_argument("--scenario", default=None, help="scenario to start with: a shipped one (free, sim1, sim2) or a "
+                   "path to a scenario .toml (default free)")
+    s.add_argument("--robot", default=None, help="a robot.toml (e.g. written by `srwbc-viz init`): free play with "
+                   "its default hierarchy")
     s.add_argument("--sensing", choices=("ideal", "observer"), default="ideal", help="external force sensing")
     s.set_defaults(func=_serve)
     r = sub.add_parser("run", help="run a scenario headless, as fast as possible; write log and metrics")
@@ -153,6 +196,22 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", required=True, help="output directory")
     w.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     w.set_defaults(func=_sweep)
+    i = sub.add_parser("init", help="write robot.toml, controller.toml and a free-play scenario for a URDF robot")
+    i.add_argument("urdf", help="the robot's URDF (not modified)")
+    i.add_argument("--out", required=True, help="output folder")
+    i.add_argument("--base", choices=("fixed", "planar"), default="fixed",
+                   help="fixed: welded to the world, standing on the floor; planar: virtual x, y, yaw joints")
+    i.add_argument("--tcp", action="append", metavar="FRAME", help="an end-effector frame (repeat; default: found)")
+    i.add_argument("--lock", action="append", metavar="PATTERN",
+                   help="joints to freeze at home (fnmatch pattern, repeat), e.g. 'hand_*'")
+    i.add_argument("--mimic", choices=("follow", "lock"), default="follow", help="mimic joints (default follow)")
+    i.add_argument("--inertia", choices=("error", "placeholder"), default="error",
+                   help="links with mass but no valid inertia: an error, or a small placeholder")
+    i.add_argument("--name", default=None, help="robot name (default: the URDF's file name)")
+    i.set_defaults(func=_init)
+    k = sub.add_parser("check", help="meshes, home, reflected masses at home, stability at 1 ms of a scenario")
+    k.add_argument("scenario", help="scenario name, scenario .toml or robot.toml")
+    k.set_defaults(func=_check)
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")

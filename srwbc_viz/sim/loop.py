@@ -116,7 +116,8 @@ class Loop:
         self.telemetry = Telemetry(self.layout, create=True)
         ctrl = engine.controller
         info = SessionInfo(self.scenario_name, str(engine.scenario.robot.source), tuple(t.spec for t in ctrl.tasks),
-                           tuple(int(o) for o in ctrl.offsets), tuple(engine.robot.joint_names), engine.anchors)
+                           tuple(int(o) for o in ctrl.offsets), tuple(engine.robot.joint_names), engine.anchors,
+                           str(engine.scenario.source))
         self.replies.put(TelemetryReady(self.telemetry.name, self.layout, info))
         if old is not None:
             old.close(unlink=True)

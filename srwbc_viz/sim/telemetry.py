@@ -36,6 +36,7 @@ class SessionInfo:
         tasks: The hierarchy's specs (a reader asks their kinds for units, ranges and pose conversions).
         offsets: (r + 1,) level offsets. joints: Joint names (Pinocchio order).
         anchors: Names of the points tasks are drawn at (the frames' order in ``anchor_pos``).
+        scenario_file: The scenario's (or robot's) TOML file.
         generation: Counts the sessions seen by one reader.
     """
 
@@ -45,6 +46,7 @@ class SessionInfo:
     offsets: tuple[int, ...]
     joints: tuple[str, ...]
     anchors: tuple[str, ...]
+    scenario_file: str = ""
     generation: int = 0
 
     @property

@@ -13,7 +13,9 @@ from __future__ import annotations
 import socket
 import threading
 import time
+from pathlib import Path
 
+import numpy as np
 import viser
 
 from srwbc_viz.config import load_robot
@@ -75,8 +77,6 @@ class App:
         self.url = f"http://{host}:{actual}"
         server = self.server
         server.scene.set_up_direction("+z")
-        server.initial_camera.position = (1.9, -1.7, 1.65)
-        server.initial_camera.look_at = (0.25, 0.0, 0.95)
         server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
         server.scene.add_light_hemisphere("/light/sky")
         self._message = ""
@@ -99,8 +99,9 @@ class App:
         self.tab_push = tabs.add_tab("Push")
         self.tab_plots = tabs.add_tab("Plots")
         self.guard = EditGuard(self._send)
-        self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(list_scenarios()),
-                                     self._scenario_name())
+        self._scenarios = self._scenario_choices()
+        self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(self._scenarios),
+                                     self._scenario_name(), lambda label: self._scenarios.get(label, label))
         self.push = PushPanel(server, self.tab_push, self._send)
         self.plots = Plots(server, self.tab_plots)
 
@@ -119,9 +120,38 @@ class App:
         self._rebuild()
 
     # ----------------------------------------------------------------------------- building
+    def _scenario_choices(self) -> dict[str, str]:
+        """The scenario picker: label → what LoadScenario gets. The shipped scenarios for the default robot;
+        for another robot, the scenario files next to the one started that use the same robot (the robot is
+        never swapped behind the user's back)."""
+        info = self.sim.info
+        shipped = list_scenarios(robot=info.robot)
+        if info.scenario in list_scenarios():
+            return {name: name for name in shipped}
+        start = Path(info.scenario_file)
+        choices = {Path(p).stem: p for p in list_scenarios(start.parent, robot=info.robot)}
+        if str(start) not in choices.values():  # started from a robot file: free play with its default hierarchy
+            choices[f"free ({start.name})"] = str(start)
+        return choices
+
     def _scenario_name(self) -> str:
-        name = str(self.sim.info.scenario)
-        return name if name in list_scenarios() else list_scenarios()[0]
+        info = self.sim.info
+        for label, value in self._scenarios.items():
+            if value == info.scenario or Path(value).resolve() == Path(info.scenario_file).resolve():
+                return label
+        return next(iter(self._scenarios), str(info.scenario))
+
+    def _frame_camera(self) -> None:
+        """Point the initial camera at the robot: its bounding box at home, from the front right, above."""
+        lo, hi = self.robot.bounding_box(visuals=self.scene.visuals)
+        center = (lo + hi) / 2.0
+        radius = max(0.25, float(np.linalg.norm(hi - lo)) / 2.0)
+        direction = np.array([0.668, -0.688, 0.283])
+        right = np.cross(-direction, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        target = center + 0.35 * radius * right  # the robot left of the middle: the panel covers the right
+        self.server.initial_camera.look_at = tuple(target)
+        self.server.initial_camera.position = tuple(target + 2.4 * radius * direction)
 
     def _send(self, cmd: C.Command) -> int:
         return self.sim.send(cmd)
@@ -137,7 +167,8 @@ class App:
             self.robot = RobotModel(load_robot(info.robot))
             self._robot_source, self._anchors = info.robot, info.anchors
             self.scene = RobotScene(self.server, self.robot, list(info.anchors))
-            links = list(self.robot.config.urdf_info.links)
+            self._frame_camera()
+            links = list(self.robot.config.description.links)
             self.gizmos = Gizmos(self.server, info, self.scene, links, self._send)
             points = [a for a in info.anchors if a in links] + [link for link in links if link not in info.anchors]
             self.push.set_points(points, links)

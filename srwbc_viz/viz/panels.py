@@ -63,7 +63,7 @@ class ControlPanel:
     null-space compliance, gizmo mode, messages."""
 
     def __init__(self, server: viser.ViserServer, tab, guard: EditGuard, scenarios: tuple[str, ...],
-                 scenario: str):
+                 scenario: str, resolve: Callable[[str], str] = lambda label: label):
         gui = server.gui
         self.server = server
         self.guard = guard
@@ -90,7 +90,7 @@ class ControlPanel:
             guard.send(C.Resume())
 
         guard.on_edit(self.speed, lambda v: C.SetSpeed(float(v)))
-        guard.on_edit(self.scenario, lambda v: C.LoadScenario(v))
+        guard.on_edit(self.scenario, lambda v: C.LoadScenario(resolve(v)))
         guard.on_edit(self.transition, lambda v: C.SetTransition(v))
         guard.on_edit(self.nsc, lambda v: C.SetNullSpaceCompliance(bool(v)))
 

@@ -1,0 +1,187 @@
+r"""``srwbc-viz check SCENARIO``: what to look at before a run, found without running it.
+
+* every mesh of the robot resolves;
+* the home posture is inside the joint limits;
+* each task's largest reflected mass/inertia at home (1/σ² of its smallest singular value in (8)) against its
+  limit, and whether a task starts truncated there;
+* joints whose damping is likely unstable at the control period, and the armature that would make it stable;
+* what was locked, which mimic joints follow their masters, which links got placeholder inertias.
+
+``srwbc-viz run`` and ``serve`` run the same checks first: an error (a mesh that does not resolve, say) ends them
+with one line and exit code 2; warnings are printed and the run goes on.
+
+Stability at the control period dt: the torque of a step is computed from the state at its start and held over
+it, so the damping the levels apply, in joint space D_q ≈ Σᵢ Jᵢᵀ D̄ᵢ Jᵢ (the upper bound the prioritized Jacobians
+can reach), is integrated explicitly: v⁺ = (I − dt M⁻¹ D_q) v. That is stable for dt λ_max(M⁻¹ D_q) < 2; with
+room for the Jacobians' changes, we ask for ≤ STABLE_RATIO.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from srwbc_viz.errors import ConfigError, SrwbcError
+
+__all__ = ["STABLE_RATIO", "CheckReport", "check_scenario", "damping_ratio", "needed_armature"]
+
+STABLE_RATIO = 1.0  # dt λ_max(M⁻¹ D_q) allowed (2 is the stability limit of the explicit step)
+
+
+@dataclass
+class CheckReport:
+    """Lines to print, the warnings among them, and the errors that forbid a run."""
+
+    lines: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+
+    def text(self) -> str:
+        return "\n".join(self.lines)
+
+
+def _joint_damping(model, specs, q: np.ndarray) -> np.ndarray:
+    """D_q = Σᵢ Jᵢᵀ D̄ᵢ Jᵢ at q (module docstring) for the task specs of a hierarchy."""
+    from srwbc_viz.control import Controller, ControllerParams
+
+    ctrl = Controller(model.pin_model, list(specs), ControllerParams())
+    ctrl.dyn.update(q, np.zeros(model.n))
+    D = np.zeros((model.n, model.n))
+    for task in ctrl.tasks:
+        J = np.zeros((task.dim, model.n))
+        task.jacobian(ctrl.dyn, J)
+        D += J.T @ task.spec.matrix("damping") @ J
+    return D
+
+
+def _mass_matrix(pin_model, q: np.ndarray) -> np.ndarray:
+    M = pin.crba(pin_model, pin_model.createData(), q)
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def damping_ratio(model, specs, q: np.ndarray, dt: float = 0.001) -> tuple[float, np.ndarray]:
+    """dt λ_max(M⁻¹ D_q) at q with the model's armature, and the joints' share of the top eigenvector."""
+    from scipy.linalg import eigh
+
+    M = _mass_matrix(model.pin_model, q)
+    D = _joint_damping(model, specs, q)
+    w, v = eigh(D, M)
+    top = v[:, -1] / (np.linalg.norm(v[:, -1]) or 1.0)
+    return float(dt * w[-1]), np.abs(top)
+
+
+def needed_armature(model, specs, q: np.ndarray, dt: float = 0.001) -> dict[str, float]:
+    """Per joint, the least armature (≥ what the model has) with dt λ_max(M⁻¹ D_q) ≤ STABLE_RATIO [kg m² or kg]:
+    first each joint alone (dt D_jj ≤ STABLE_RATIO (M_jj + a_j)), then, while the coupled bound is exceeded, more
+    on the joints of the unstable mode. Rounded up to two significant digits."""
+    pm = model.pin_model
+    base = pm.armature.copy()
+    D = _joint_damping(model, specs, q)
+    pm.armature[:] = 0.0
+    M0 = _mass_matrix(pm, q)
+    pm.armature[:] = base
+    a = np.maximum(base, dt * np.diag(D) / STABLE_RATIO - np.diag(M0))
+    from scipy.linalg import eigh
+
+    for _ in range(60):
+        w, v = eigh(D, M0 + np.diag(a))
+        if dt * w[-1] <= STABLE_RATIO * (1 - 1e-9):
+            break
+        share = np.abs(v[:, -1]) / np.abs(v[:, -1]).max()
+        a = a + share * (dt * w[-1] / STABLE_RATIO - 1.0) * (np.diag(M0) + a) * 0.5 + 1e-6 * share
+    out = {}
+    for j in model.joint_names:
+        k = model.index(j)
+        value = float(a[k])
+        out[j] = 0.0 if value <= 1e-9 else _ceil2(value)
+    return out
+
+
+def _ceil2(x: float) -> float:
+    e = 10 ** (math.floor(math.log10(x)) - 1)
+    return round(math.ceil(x / e - 1e-9) * e, 12)
+
+
+def check_scenario(scenario) -> CheckReport:
+    """The checks of the module docstring for a loaded :class:`~srwbc_viz.sim.scenario.Scenario`."""
+    from srwbc_viz.control import Controller
+    from srwbc_viz.model import RobotModel, mesh_files
+
+    report = CheckReport()
+    cfg = scenario.robot
+    d = cfg.description
+    say, warn = report.lines.append, report.warnings.append
+    say(f"robot {cfg.name} ({cfg.source}): {len(d.joints)} joints, base {cfg.base}"
+        + (f" ({', '.join(d.base_joints)} velocity-controlled through the admittance)" if d.base_joints else ""))
+    if d.locked:
+        more = " ..." if len(d.locked) > 8 else ""
+        say(f"  locked at home: {len(d.locked)} joints ({', '.join(list(d.locked)[:8])}{more})")
+    if d.mimic:
+        say("  mimic joints following their master: " + ", ".join(f"{j} = {m.multiplier:g}·{m.master}"
+                                                             f"{f' + {m.offset:g}' if m.offset else ''}"
+                                                             for j, m in d.mimic.items()))
+    if d.continuous:
+        say(f"  continuous joints (unbounded): {', '.join(d.continuous)}")
+    if d.placeholders:
+        warn(f"placeholder inertias on links {', '.join(d.placeholders)} (robot.toml: inertia = \"placeholder\")")
+    try:
+        meshes = mesh_files(cfg)
+        say(f"meshes: {len(meshes)} resolved")
+    except ConfigError as exc:
+        report.errors.append(str(exc))
+        say(f"meshes: {exc}")
+    model = RobotModel(cfg)
+    q = scenario.trajectory(model.joint_names, model.q_home)(0.0)[0]
+    outside = []
+    for j in model.joint_names:
+        lo, hi = d.limits[j]
+        v = q[model.index(j)]
+        if not lo - 1e-9 <= v <= hi + 1e-9:
+            outside.append(f"{j} = {v:.4g} (limits {lo:.4g} … {hi:.4g})")
+    if outside:
+        warn("home outside the joint limits: " + "; ".join(outside))
+    else:
+        say("home: inside the joint limits")
+    ctrl = Controller.from_config(model.pin_model, scenario.controller)
+    dec = ctrl.decompose_at(q)
+    say(f"{'task':28s} {'reflected at home':>20s} {'limit':>12s}")
+    for i, task in enumerate(ctrl.tasks):
+        sig = dec.sigma(i)[: dec.rank[i]]
+        act = dec.activation(i)[: dec.rank[i]]
+        unit = task.threshold_unit
+        limit = ctrl.max_reflected_inertia(i)
+        reflected = 1.0 / sig[-1] ** 2 if len(sig) else math.inf
+        state = "ok" if np.all(act == 1.0) else ("truncated" if np.any(act == 0.0) else "fading")
+        if not ctrl.enabled(i):
+            state = "disabled"
+        say(f"{task.name:28s} {reflected:14.4g} {unit:5s} {limit:8.4g} {unit:5s} {state}"
+            + (f" (rank {dec.rank[i]}/{task.dim})" if dec.rank[i] < task.dim else ""))
+        if state in ("truncated", "fading"):
+            warn(f"task {task.name!r} starts {state} at home: it reflects {reflected:.4g} {unit} against its limit "
+                 f"{limit:.4g} {unit} (raise max_reflected_inertia in {scenario.controller.source.name})")
+    specs = [t.spec for t in ctrl.tasks]
+    ratio, _share = damping_ratio(model, specs, q, scenario.controller.params.dt)
+    if ratio > STABLE_RATIO:
+        need = needed_armature(model, specs, q, scenario.controller.params.dt)
+        short = {j: v for j, v in need.items() if v > cfg.armature.get(j, 0.0) * (1 + 1e-9)}
+        shown = ", ".join(f"{j} ≥ {v:g}" for j, v in list(short.items())[:10])
+        warn(f"damping likely unstable at {scenario.controller.params.dt * 1e3:g} ms (dt·λ_max(M⁻¹D) = {ratio:.2f} > "
+             f"{STABLE_RATIO}): raise the armature in {cfg.source.name} [robot.armature]: {shown}")
+    else:
+        say(f"damping at {scenario.controller.params.dt * 1e3:g} ms: stable "
+            f"(dt·λ_max(M⁻¹D) = {ratio:.2f} ≤ {STABLE_RATIO})")
+    for w in report.warnings:
+        say(f"warning: {w}")
+    return report
+
+
+def run_checks(scenario, stream) -> None:
+    """The checks before ``run`` and ``serve``: warnings to ``stream``; an error raises SrwbcError (one line)."""
+    report = check_scenario(scenario)
+    for w in report.warnings:
+        stream.write(f"srwbc-viz: warning: {w}\n")
+    if report.errors:
+        raise SrwbcError(report.errors[0])

@@ -1,0 +1,172 @@
+"""Your own robot in two commands: robots of the example-robot-data package, straight from their unedited
+URDFs, through `srwbc-viz init` and then `run`, `check` and the browser."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from srwbc_viz.config import REPO_ROOT
+from srwbc_viz.sim import commands as C
+from srwbc_viz.sim.engine import Engine
+from srwbc_viz.sim.scenario import load_scenario
+
+ROBOTS_DIR = next((Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots" for p in sys.path
+                   if (Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots").is_dir()), None)
+pytestmark = pytest.mark.skipif(ROBOTS_DIR is None, reason="the robot tests need `pip install example-robot-data` "
+                                "(the test extra has it)")
+# name: (URDF under robots/, init options, joints after init)
+ROBOTS = {
+    "panda": ("panda_description/urdf/panda.urdf", [], 8),
+    "ur5": ("ur_description/urdf/ur5_robot.urdf", [], 6),
+    "tiago": ("tiago_description/robots/tiago.urdf", ["--base", "planar", "--lock", "hand_*"], 13),
+    "talos": ("talos_data/robots/talos_full_v2.urdf", [], 32),
+    "pr2": ("pr2_description/urdf/pr2.urdf", ["--base", "planar"], 23),
+}
+PUSH = 20.0  # [N]
+
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "srwbc_viz.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=900)
+
+
+@pytest.fixture(scope="module")
+def initialised(tmp_path_factory):
+    """`srwbc-viz init` of every robot, once: name -> (folder, init's output)."""
+    if ROBOTS_DIR is None:
+        pytest.skip("example-robot-data's robots folder not found")
+    root = tmp_path_factory.mktemp("robots")
+    out = {}
+    for name, (urdf, options, _n) in ROBOTS.items():
+        proc = _cli("init", str(ROBOTS_DIR / urdf), "--out", str(root / name), *options, cwd=root)
+        assert proc.returncode == 0, f"{name}: {proc.stderr}"
+        out[name] = (root / name, proc.stdout)
+    return out
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_init_then_run_three_seconds(initialised, name):
+    """`init` then `run --duration 3` finishes without divergence; the URDF is read as it is (the joints the
+    controller gets: continuous joints unbounded, mimic joints following, locked hands out); `check` prints
+    each task's reflected mass or inertia at home against its limit, none truncated."""
+    folder, _ = initialised[name]
+    proc = _cli("run", str(folder / "free.toml"), "--duration", "3", "--out", str(folder / "run"), "--quiet",
+                cwd=folder)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    metrics = json.loads(proc.stdout)
+    assert not metrics["diverged"] and metrics["sim_time_s"] == pytest.approx(3.0)
+    assert (folder / "run" / "log.npz").is_file()
+    check = _cli("check", str(folder / "free.toml"), cwd=folder)
+    assert check.returncode == 0, check.stderr
+    ends = ("_position", "_orientation")
+    rows = [line for line in check.stdout.splitlines() if line.split() and line.split()[0].endswith(ends)]
+    assert rows and all(line.rstrip().endswith("ok") or " ok " in line for line in rows), check.stdout
+    assert all(("kg" in line) for line in rows)
+    assert "truncated" not in check.stdout and "fading" not in check.stdout
+    scenario = load_scenario(folder / "free.toml")
+    assert len(scenario.robot.description.joints) == ROBOTS[name][2]
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_no_task_is_truncated_at_home_and_a_push_gives_the_desired_impedance(initialised, name):
+    """At home every direction of every task is fully active (activation 1 below the rank); a 20 N push at
+    each end-effector along world z moves it by F/K (within 10 %) once settled."""
+    folder, _ = initialised[name]
+    scenario = load_scenario(folder / "free.toml")
+    engine = Engine(scenario)
+    engine.step()
+    for level in engine.last.diagnostics.levels:
+        assert np.all(level.activation[: level.rank] == 1.0), (level.name, level.activation)
+    ctrl = engine.controller
+    for task in ctrl.tasks:
+        if task.kind != "translation":
+            continue
+        engine.reset()
+        for _ in range(200):
+            engine.step()
+        p0 = engine.world.link_pose(task.frame)[0].copy()
+        engine.apply(C.ApplyWrench("push", task.frame, (0.0, 0.0, PUSH)))
+        for _ in range(2500):
+            engine.step()
+        assert engine.diverged is None
+        moved = engine.world.link_pose(task.frame)[0][2] - p0[2]
+        stiffness = ctrl.gains(task.name)[0][2, 2]
+        assert moved == pytest.approx(PUSH / stiffness, rel=0.1), (task.name, moved, PUSH / stiffness)
+
+
+def test_each_robots_page_shows_the_robot(initialised):
+    """`serve --robot DIR/robot.toml` for each robot: the camera frames the robot, whose pixels are in view
+    (the screenshot varies inside the robot's projected bounding box; tests/artifacts/robot_<name>.png)."""
+    browser = pytest.importorskip("test_browser")
+    from srwbc_viz.viz.app import App
+
+    artifacts = Path(__file__).parent / "artifacts"
+    artifacts.mkdir(exist_ok=True)
+    profile = browser.tempfile.mkdtemp(prefix="srwbc-chromium-")
+    with browser.sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(profile, executable_path=browser.CHROMIUM, headless=True,
+                                                    args=browser.BROWSER_ARGS, viewport=browser.VIEWPORT)
+        try:
+            for name, (folder, _) in initialised.items():
+                app = App(port=browser._free_port(), scenario=str(folder / "robot.toml")).start()
+                try:
+                    browser.wait_for(app, lambda f: f["t"] > 0.2, f"{name} running", 120)
+                    gui = browser.open_gui(ctx, app)
+                    lo, hi = app.robot.bounding_box(visuals=app.scene.visuals)
+                    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                        for z in (lo[2], hi[2])])
+                    px = np.array([browser.project(app, gui, c) for c in corners])
+                    shot = browser._screenshot(gui, artifacts / f"robot_{name}.png")
+                    h, w = shot.shape[:2]
+                    x0, y0 = np.clip(px.min(axis=0).astype(int), 0, [w - 1, h - 1])
+                    x1, y1 = np.clip(px.max(axis=0).astype(int), 0, [w - 1, h - 1])
+                    assert x1 - x0 > 0.15 * w or y1 - y0 > 0.15 * h, f"{name}: the robot is tiny in view"
+                    assert x0 < x1 and y0 < y1, f"{name}: the robot is not in view"
+                    region = shot[y0:y1, x0:x1]
+                    assert region.std() > 8.0, f"{name}: the robot's box on the page looks blank"
+                    assert app.controls.scenario.value in app._scenario_choices(), name
+                    gui.page.close()
+                finally:
+                    app.stop()
+        finally:
+            ctx.close()
+            browser.shutil.rmtree(profile, ignore_errors=True)
+
+
+def test_init_errors_are_one_line(tmp_path):
+    """A wrong --tcp, a URDF that is not there: one line, exit code 2."""
+    urdf = ROBOTS_DIR / ROBOTS["panda"][0]
+    for args, expect in ((["init", str(urdf), "--out", str(tmp_path / "a"), "--tcp", "nose"], "nose"),
+                         (["init", str(tmp_path / "none.urdf"), "--out", str(tmp_path / "b")], "does not exist")):
+        proc = _cli(*args, cwd=tmp_path)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and expect in lines[0], proc.stderr
+
+
+def test_the_wheel_works_from_any_folder(tmp_path):
+    """A wheel built from the repository carries static_config/ and models/: in a fresh venv, from a temporary
+    folder, `srwbc-viz run sim1 --duration 1` writes its log."""
+    wheels = tmp_path / "wheels"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(REPO_ROOT), "-w",
+                            str(wheels)], capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stderr
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    pip = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", *map(str, wheels.glob("*.whl"))],
+                         capture_output=True, text=True, timeout=1200)
+    assert pip.returncode == 0, pip.stderr[-2000:]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    run = subprocess.run([str(venv / "bin" / "srwbc-viz"), "run", "sim1", "--duration", "1", "--out", "o", "--quiet"],
+                         capture_output=True, text=True, cwd=elsewhere, timeout=1200)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert (elsewhere / "o" / "log.npz").is_file()
+    where = subprocess.run([str(venv / "bin" / "python"), "-c", "import srwbc_viz.config as c; print(c.STATIC_CONFIG)"],
+                           capture_output=True, text=True, cwd=elsewhere, timeout=300).stdout.strip()
+    assert Path(where).is_relative_to(venv), where  # the wheel's own copy, not the repository's
