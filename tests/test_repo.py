@@ -28,3 +28,13 @@ def test_readme_says_how_to_start_the_app():
 def test_readme_figures_exist():
     for path in re.findall(r"\]\((docs/[^)]+\.png)\)", README):
         assert (REPO_ROOT / path).is_file(), path
+
+
+def test_the_wheel_lists_every_package():
+    """pyproject.toml lists the packages explicitly (static_config/ and models/ ride along as package data):
+    a new subpackage of srwbc_viz must be listed, or the wheel would miss it."""
+    import tomllib
+
+    listed = set(tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.relative_to(REPO_ROOT).parent.parts) for p in (REPO_ROOT / "srwbc_viz").rglob("__init__.py")}
+    assert found <= listed, f"not listed in pyproject.toml: {sorted(found - listed)}"
