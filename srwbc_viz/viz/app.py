@@ -175,7 +175,7 @@ class App:
         if self.tasks is not None:
             self.tasks.remove()
         self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
-        self.plots.reset(info.task_names)
+        self.plots.reset(info)
         self._since = 0
         self.guard.sync(self.controls.scenario, self._scenario_name())
         self._update_gizmo_visibility()
