@@ -15,7 +15,7 @@ from srwbc_viz.errors import ConfigError
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.engine import Engine
 from srwbc_viz.sim.headless import run_scenario
-from srwbc_viz.sim.scenario import JointTrajectory, PlatformCircle, load_scenario
+from srwbc_viz.sim.scenario import JointTrajectory, PlatformCircle, apply_settings, load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -226,6 +226,27 @@ def test_scenario_errors_name_file_and_key(tmp_path, text, key, reason):
         load_scenario(path)
     message = str(err.value)
     assert message.startswith(f"{path}: {key}: ") and reason in message and "\n" not in message
+
+
+def test_settings_by_dotted_key_land_where_the_file_would_hold_them_and_are_validated_alike():
+    """A setting goes into the scenario's own tables or its controller overrides, leaves the parsed file as
+    it was, and a wrong one fails with the words a wrong value in the file gets."""
+    s = load_scenario("sim1", settings={"controller.transition": "hard", "scenario.duration": 2.0,
+                                        "task.left_tcp_position.max_reflected_inertia": 40.0,
+                                        "reference.platform_circle.radius": 0.5})
+    assert s.controller.params.transition == "hard" and s.duration == 2.0 and s.circle.radius == 0.5
+    assert s.controller.task("left_tcp_position").max_reflected_inertia == 40.0
+    assert s.controller.task("right_tcp_position").max_reflected_inertia == 25.0
+    data = {"scenario": {"name": "x"}, "reference": {"keyframe": [{"t": 1.0}]}}
+    out = apply_settings(data, {"scenario.duration": 1.0, "controller.fade_time": 2.0}, "f.toml")
+    assert data == {"scenario": {"name": "x"}, "reference": {"keyframe": [{"t": 1.0}]}}
+    assert out["scenario"] == {"name": "x", "duration": 1.0} and out["controller"] == {"fade_time": 2.0}
+    with pytest.raises(ConfigError, match=r"sim1.toml: controller.activation_width_ratio: 1.5 is out of range"):
+        load_scenario("sim1", settings={"controller.activation_width_ratio": 1.5})
+    with pytest.raises(ConfigError, match=r"f.toml: reference.keyframe: is an array of tables"):
+        apply_settings(data, {"reference.keyframe.t": 2.0}, "f.toml")
+    with pytest.raises(ConfigError, match=r"f.toml: duration: expected a dotted key"):
+        apply_settings(data, {"duration": 2.0}, "f.toml")
 
 
 def test_cli_bad_input_fails_before_running_with_one_line_and_exit_code_2(tmp_path):

@@ -29,6 +29,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -49,8 +50,8 @@ from srwbc_viz.control.params import TASK_PARAMETERS
 from srwbc_viz.errors import ConfigError
 from srwbc_viz.sim.commands import ApplyWrench, ClearWrench, Command, SetEnabled, SetThreshold, SetTransition
 
-__all__ = ["SCENARIOS", "JointTrajectory", "PlatformCircle", "Scenario", "TimedCommand", "list_scenarios",
-           "load_scenario"]
+__all__ = ["SCENARIOS", "JointTrajectory", "PlatformCircle", "Scenario", "TimedCommand", "apply_settings",
+           "list_scenarios", "load_scenario"]
 
 SCENARIOS = STATIC_CONFIG / "scenarios"
 
@@ -335,15 +336,17 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
 
 
 def load_scenario(name_or_path: str | Path, transition: str | None = None,
-                  controller: dict | None = None) -> Scenario:
+                  controller: dict | None = None, settings: Mapping[str, Any] | None = None) -> Scenario:
     """Load and validate a scenario (a name in static_config/scenarios or a path).
 
     Args:
         transition: Override of the controller's transition mode ("smooth", "hard", "dls").
         controller: Further overrides of [controller] keys (e.g. ``{"activation_width_ratio": 0.3}``).
+        settings: Values for dotted keys of the scenario file, put into its parsed TOML before it is
+            validated (:func:`apply_settings`); an invalid one fails like a wrong value in the file.
     """
     path = resolve_scenario(name_or_path)
-    top = Table(read_toml(path), path, "")
+    top = Table(apply_settings(read_toml(path), settings or {}, path), path, "")
     s = top.table("scenario")
     name = s.string("name", path.stem)
     description = s.string("description", "")
@@ -435,6 +438,37 @@ def load_scenario(name_or_path: str | Path, transition: str | None = None,
                                  f"wrenches: {', '.join(sorted(wrench_ids)) or 'none'}")
     return Scenario(path, name, description, duration, robot, controller, start, tuple(keyframes), circle,
                     offset, tuple(events), tuple(counterfactual))
+
+
+def apply_settings(data: dict[str, Any], settings: Mapping[str, Any], file: str | Path) -> dict[str, Any]:
+    """A copy of a scenario file's parsed TOML with each dotted key of ``settings`` set to its value.
+
+    ``controller.<key>`` and ``task.<name>.<key>`` land in the scenario's override tables of the
+    controller file; any other key addresses the scenario's own tables (``scenario.duration``,
+    ``reference.platform_circle.radius``). Missing tables are created; the loader then validates the
+    result as if it had been written in the file, so a wrong key or value fails with the same words.
+
+    Raises:
+        ConfigError: A key with fewer than two parts, or one that passes through a value or an array
+            of tables (``reference.keyframe``, ``event``) instead of a table.
+    """
+    out = dict(data)
+    for key, value in settings.items():
+        parts = key.split(".")
+        if len(parts) < 2 or not all(parts):
+            raise ConfigError(file, key, "expected a dotted key TABLE.KEY, e.g. controller.transition, "
+                              "task.<name>.max_reflected_inertia, scenario.duration")
+        table = out
+        for depth, part in enumerate(parts[:-1]):
+            inner = table.get(part, {})
+            if not isinstance(inner, dict):
+                what = "an array of tables" if isinstance(inner, list) else "a value"
+                raise ConfigError(file, ".".join(parts[:depth + 1]),
+                                  f"is {what}, not a table: a setting addresses a key of a table")
+            table[part] = dict(inner)  # a copy: the caller's data is left as it was
+            table = table[part]
+        table[parts[-1]] = value
+    return out
 
 
 _ACTIONS = ("disable", "enable", "wrench", "clear_wrench", "threshold", "transition")
