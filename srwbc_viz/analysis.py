@@ -22,19 +22,19 @@ from pathlib import Path
 
 import numpy as np
 
-from srwbc_viz.control.tasks import Task, TranslationTask, task_kind
+from srwbc_viz.control.tasks import RotationTask, Task, TranslationTask, task_kind
 
 __all__ = [
     "TRANSIENT",
     "comparison_metrics",
     "error_norms",
     "figure_comparison",
-    "figure_sweep",
     "load_log",
     "report",
     "sim1_metrics",
     "sim2_metrics",
     "singular_intervals",
+    "study_metrics",
     "task_metrics",
 ]
 
@@ -112,9 +112,10 @@ def _round(x: float, digits: int = 4) -> float:
 
 def sim1_metrics(log, mask: np.ndarray | None = None) -> dict:
     """Simulation #1: smoothness (max and p99 ‖dτ/dt‖) and tracking inside/outside singular intervals
-    (``mask``: the singular intervals to use, by default this run's)."""
+    (``mask``: the singular intervals to use, by default this run's). A run shorter than ``TRANSIENT``
+    (one that diverged at once, say) is measured over all its steps, as :func:`task_metrics` does."""
     t = log["t"]
-    after = t > TRANSIENT
+    after = t > TRANSIENT if np.any(t > TRANSIENT) else np.ones(len(t), dtype=bool)
     rate = log["tau_rate"]
     mask = singular_mask(log) if mask is None else mask[: len(t)]
     norms = error_norms(log)
@@ -394,26 +395,6 @@ def figure_comparison(logs: dict[str, dict], path: Path) -> None:
     _save(fig, path)
 
 
-def figure_sweep(rows: list[dict], path: Path) -> None:
-    """h/δ sweep: max ‖dτ/dt‖ and tracking error against the activation width ratio."""
-    plt = _plt()
-    x = [r["h_ratio"] for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(x, [r["max_tau_rate"] for r in rows], "o-", color="#c0392b", label="max ‖dτ/dt‖")
-    ax.set_xlabel("h/δ")
-    ax.set_ylabel("max ‖dτ/dt‖ [N m/s]", color="#c0392b")
-    ax.axvspan(0.2, 0.7, color="#d5f5e3", alpha=0.6, lw=0, label="paper: 0.2 ≤ h/δ ≤ 0.7")
-    ax2 = ax.twinx()
-    ax2.plot(x, [r["rms_tcp_error_mm"] for r in rows], "s-", color="#1f4e79", label="RMS TCP position error")
-    ax2.set_ylabel("RMS TCP position error [mm]", color="#1f4e79")
-    ax.grid(alpha=0.3)
-    lines = ax.get_legend_handles_labels()
-    lines2 = ax2.get_legend_handles_labels()
-    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=8, loc="upper center")
-    ax.set_title("Smoothness against tracking over the activation width", fontsize=10)
-    _save(fig, path)
-
-
 def rms_tcp_error(log) -> float:
     """RMS over time (after the transient) of the TCP translation error norms (the translation tasks) [m]."""
     t = log["t"]
@@ -421,6 +402,62 @@ def rms_tcp_error(log) -> float:
     norms = error_norms(log)
     cols = [k for k in range(norms.shape[1]) if issubclass(_kind(log, k + 1), TranslationTask)]
     return float(np.sqrt(np.mean(norms[after][:, cols] ** 2)))
+
+
+def _levels_of(log, kind: type[Task]) -> list[int]:
+    """The levels (1-based) whose task class is ``kind`` or a subclass of it."""
+    return [i for i in range(1, _levels(log) + 1) if issubclass(_kind(log, i), kind)]
+
+
+def study_metrics(log) -> dict[str, float | None]:
+    r"""The numbers a parameter study compares its runs by, for any hierarchy: full precision, SI units.
+
+    The TCP tasks are the levels whose task class is a translation or a rotation task. Maxima and the RMS
+    are taken after ``TRANSIENT`` (None where a run has no such sample, e.g. no singular interval), times
+    over the whole run:
+
+    * ``max_tau_rate``, ``p99_tau_rate`` [N m/s]: max and 99th percentile of ‖dτ/dt‖ (upper body).
+    * ``singular_time_s`` [s]: time in the singular intervals, when a translation task has a direction
+      beyond its reflected-mass limit, 0 < σ < δ (for sim1, :func:`singular_mask` of tasks 2 and 4).
+    * ``max_tcp_position_error`` [m]: the largest ‖x̃‖ of any translation task;
+      ``..._inside_singular``, ``..._outside_singular``: the same inside / outside the singular intervals
+      (which depend on the thresholds: compare runs of different thresholds by the first).
+    * ``max_tcp_orientation_error``, ``..._inside_singular``, ``..._outside_singular`` [rad]: the same for
+      the rotation tasks (the angle ‖log(R R_dᵀ)‖).
+    * ``rms_tcp_position_error`` [m]: :func:`rms_tcp_error`.
+    * ``transition_time_s`` [s]: time when a direction of a TCP task is fading, 0 < a < 1 (in ``dls``
+      mode every direction always is; in ``hard`` mode none ever is).
+    """
+    t = log["t"]
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    after = t > TRANSIENT
+    rate = log["tau_rate"][after]
+    positions, rotations = _levels_of(log, TranslationTask), _levels_of(log, RotationTask)
+    mask = singular_mask(log, positions)
+    norms = error_norms(log)
+
+    def largest(levels: list[int], select: np.ndarray) -> float | None:
+        if not levels or not select.any():
+            return None
+        return float(norms[select][:, [i - 1 for i in levels]].max())
+
+    fading = np.zeros(len(t), dtype=bool)
+    for i in positions + rotations:
+        a = log[f"act_{i}"]
+        fading |= np.any((a > 0.0) & (a < 1.0), axis=1)
+    return {
+        "max_tau_rate": float(rate.max()) if rate.size else None,
+        "p99_tau_rate": float(np.percentile(rate, 99)) if rate.size else None,
+        "singular_time_s": float(mask.sum() * dt),
+        "max_tcp_position_error": largest(positions, after),
+        "max_tcp_position_error_inside_singular": largest(positions, after & mask),
+        "max_tcp_position_error_outside_singular": largest(positions, after & ~mask),
+        "max_tcp_orientation_error": largest(rotations, after),
+        "max_tcp_orientation_error_inside_singular": largest(rotations, after & mask),
+        "max_tcp_orientation_error_outside_singular": largest(rotations, after & ~mask),
+        "rms_tcp_position_error": rms_tcp_error(log) if positions and after.any() else None,
+        "transition_time_s": float(fading.sum() * dt),
+    }
 
 
 def task_metrics(log) -> dict:
@@ -451,27 +488,30 @@ def task_metrics(log) -> dict:
     return out
 
 
-def report(log, out_dir: str | Path, scenario: str, reference=None) -> dict:
-    """Write the figures of a run into ``out_dir`` and return its scenario-specific metrics
-    (``reference``: the log of its counterfactual run, if the scenario has one)."""
+def report(log, out_dir: str | Path, scenario: str, reference=None, figures: bool = True) -> dict:
+    """Write the figures of a run into ``out_dir`` (unless ``figures`` is False) and return its
+    scenario-specific metrics (``reference``: the log of its counterfactual run, if the scenario has one)."""
     out = Path(out_dir)
-    figures = []
-    figure_overview(log, out / "overview.png")
-    figures.append("overview.png")
+    drawn = []
+    if figures:
+        figure_overview(log, out / "overview.png")
+        drawn.append("overview.png")
     metrics: dict = {"tasks": task_metrics(log)}
     names = [str(n) for n in log["task_names"]]
     is_paper_hierarchy = names[:5] == ["platform", "right_tcp_position", "right_tcp_orientation",
                                        "left_tcp_position", "left_tcp_orientation"]
     if scenario == "sim1" or (is_paper_hierarchy and scenario.startswith("sim1")):
         metrics["sim1"] = sim1_metrics(log)
-        figure_fig2(log, out / "fig2.png")
-        figure_fig3(log, out / "fig3.png")
-        figures += ["fig2.png", "fig3.png"]
+        if figures:
+            figure_fig2(log, out / "fig2.png")
+            figure_fig3(log, out / "fig3.png")
+            drawn += ["fig2.png", "fig3.png"]
     if scenario == "sim2" or (is_paper_hierarchy and scenario.startswith("sim2")):
         metrics["sim2"] = sim2_metrics(log, reference)
-        figure_fig4(log, out / "fig4.png", reference)
-        figures.append("fig4.png")
-    metrics["figures"] = figures
+        if figures:
+            figure_fig4(log, out / "fig4.png", reference)
+            drawn.append("fig4.png")
+    metrics["figures"] = drawn
     return metrics
 
 

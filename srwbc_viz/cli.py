@@ -1,12 +1,11 @@
-"""Command line: ``srwbc-viz serve | run | bench``."""
+"""Command line: ``srwbc-viz serve | run | compare | sweep | sweep-report | bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-
-import numpy as np
+from pathlib import Path
 
 from srwbc_viz.errors import SrwbcError
 
@@ -46,9 +45,9 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from srwbc_viz.sim.headless import run_scenario
-    from srwbc_viz.sim.scenario import load_scenario
+    from srwbc_viz.sweep.plan import load_with_settings
 
-    scenario = load_scenario(args.scenario, transition=args.transition)
+    scenario = load_with_settings(args.scenario, _settings(args.set), transition=args.transition)
     if args.duration is not None and not args.duration > 0:
         raise SrwbcError(f"--duration must be > 0 s, got {args.duration}")
     _log, metrics = run_scenario(scenario, args.out, duration=args.duration, sensing=args.sensing,
@@ -59,8 +58,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from srwbc_viz import analysis
     from srwbc_viz.sim.headless import run_many
     from srwbc_viz.sim.scenario import load_scenario
@@ -83,42 +80,51 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _range(text: str) -> list[float]:
-    try:
-        lo, hi, count = text.split(":")
-        values = np.linspace(float(lo), float(hi), int(count))
-    except ValueError:
-        raise SrwbcError(f"--h-ratio must be START:STOP:COUNT (e.g. 0.1:0.9:9), got {text!r}") from None
-    if not (np.all(values > 0) and np.all(values < 1)) or len(values) < 1:
-        raise SrwbcError(f"--h-ratio values must lie in (0, 1), got {text!r}")
-    return [round(float(v), 6) for v in values]
+def _settings(texts: list[str]) -> dict:
+    """``--set KEY=VALUE`` of a single run: one value per key."""
+    from srwbc_viz.sweep.plan import parse_grid
+
+    settings = {}
+    for text in texts:
+        grid = parse_grid(text)
+        if len(grid.values) != 1:
+            raise SrwbcError(f"--set {text}: a run takes one value per key (srwbc-viz sweep takes a grid)")
+        if grid.key in settings:
+            raise SrwbcError(f"--set {grid.key}: the key is given twice")
+        settings[grid.key] = grid.values[0]
+    return settings
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from srwbc_viz.sweep import execute, plan
 
-    from srwbc_viz import analysis
-    from srwbc_viz.sim.headless import run_many
-    from srwbc_viz.sim.scenario import load_scenario
-
-    ratios = _range(args.h_ratio)
-    scenario = load_scenario(args.scenario)
+    execute.require_ray()
+    if args.cpus is not None and args.cpus < 1:
+        raise SrwbcError(f"--cpus must be ≥ 1, got {args.cpus}")
+    study = plan.make_plan(args.scenario, [plan.parse_grid(text) for text in args.grids], args.repeat)
+    scenarios = plan.validate(study)  # every run's configuration, before anything runs
+    where = f"the Ray cluster at {args.address}" if args.address else "a local Ray instance"
+    print(f"{len(study.runs)} runs ({' × '.join(str(len(g.values)) for g in study.grids) or '1'} settings × "
+          f"{len(study.scenarios)} scenario(s) × {study.repeat} repeat(s)) on {where}", file=sys.stderr)
+    result = execute.run_sweep(study, args.out, scenarios=scenarios, address=args.address, cpus=args.cpus,
+                               metrics_only=args.metrics_only, resume=args.resume)
+    counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
     out = Path(args.out)
-    jobs = [{"scenario": str(scenario.source), "controller": {"activation_width_ratio": r},
-             "out": str(out / f"h{r:.3f}"), "duration": args.duration} for r in ratios]
-    results = run_many(jobs, workers=args.workers)
-    rows = []
-    for r, result in zip(ratios, results, strict=True):
-        log = analysis.load_log(Path(result["out"]) / "log.npz")
-        m = analysis.sim1_metrics(log)
-        rows.append({"h_ratio": r, "max_tau_rate": m["max_tau_rate"], "p99_tau_rate": m["p99_tau_rate"],
-                     "rms_tcp_error_mm": round(1000 * analysis.rms_tcp_error(log), 3),
-                     "diverged": result["metrics"]["diverged"]})
-    analysis.figure_sweep(rows, out / "sweep.png")
-    analysis.write_json(out / "sweep.json", {"scenario": scenario.name, "rows": rows})
-    print(json.dumps(rows, indent=2))
-    print(f"wrote {out}/sweep.png, {out}/sweep.json", file=sys.stderr)
-    return 0
+    print(f"{len(result.rows)} runs: {counts} ({result.ran} run now, {result.resumed} finished before) in "
+          f"{result.wall_time_s:.1f} s; wrote {out / 'results.parquet'}, {out / 'results.csv'}", file=sys.stderr)
+    if result.interrupted:
+        print("interrupted: add --resume to the same command to continue", file=sys.stderr)
+        return 130
+    return 1 if result.counts.get("failed") else 0
+
+
+def _sweep_report(args: argparse.Namespace) -> int:
+    from srwbc_viz.sweep import execute, report
+
+    execute.require_ray()
+    constraints = report.Constraints(args.max_tau_rate, args.max_position_error, args.max_orientation_error)
+    data = report.report(args.dir, constraints, tracking=args.tracking)
+    return 0 if data["best"] is not None else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,6 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="transition mode (default: the scenario's controller setting)")
     r.add_argument("--sensing", choices=("ideal", "observer"), default="ideal",
                    help="external forces for the controller: ideal, or τ_ext from a momentum observer")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="one setting by its dotted key in the scenario file (as srwbc-viz sweep --set, one value)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
     c = sub.add_parser("compare", help="run a scenario with smooth, hard and dls transitions and overlay them")
@@ -146,13 +154,53 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     c.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     c.set_defaults(func=_compare)
-    w = sub.add_parser("sweep", help="sweep the activation width h/δ of a scenario (parallel runs)")
-    w.add_argument("scenario", help="scenario name or path (e.g. sim1)")
-    w.add_argument("--h-ratio", default="0.1:0.9:9", help="START:STOP:COUNT of h/δ (default 0.1:0.9:9)")
-    w.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
-    w.add_argument("--out", required=True, help="output directory")
-    w.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    w = sub.add_parser(
+        "sweep", help="a parameter study: every combination of settings, run on Ray; one table of results",
+        description="Run every combination of the grids (--set) × the scenarios × the repeats, one Ray task "
+        "per run, each writing DIR/runs/<run id>/log.npz and metrics.json; then DIR/results.parquet and "
+        "DIR/results.csv, one row per run (its settings, node, status and reason, metrics). Every run's "
+        "configuration is validated before anything runs. Needs the extra: pip install -e \".[sweep]\".")
+    w.add_argument("scenario", nargs="+", help="scenario names or .toml paths (e.g. sim1 sim2)")
+    w.add_argument("--set", dest="grids", action="append", default=[], metavar="KEY=VALUES",
+                   help="a grid of one setting, by its dotted key in the scenario file: controller.<param> and "
+                   "task.<name>.<param> override the controller file, other keys address the scenario's tables "
+                   "(scenario.duration, reference.platform_circle.radius). VALUES: START:STOP:COUNT (evenly "
+                   "spaced, ends included) or a list x,y,z (numbers, true/false or strings such as "
+                   "smooth,hard,dls). Repeat --set for more grids; the runs are their product")
+    w.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="run every combination N times with seeds 0..N-1: each run seeds NumPy's and Python's "
+                   "global random generators with its seed. The shipped scenarios draw no random numbers, so "
+                   "their repeats are identical simulations (they measure the spread of wall time and µs per "
+                   "step); default 1")
+    w.add_argument("--address", default=None,
+                   help="join a running Ray cluster: ray://HOST:PORT (Ray Client), HOST:PORT of its head, or "
+                   "auto (the cluster started on this machine with ray start); default: start a local Ray "
+                   "instance. DIR must be at the same path on every node")
+    w.add_argument("--cpus", type=int, default=None, metavar="N",
+                   help="at most N runs at once (and the local instance's CPUs); default: all CPUs")
+    w.add_argument("--metrics-only", action="store_true", help="keep each run's metrics.json only, no log.npz")
+    w.add_argument("--resume", action="store_true",
+                   help="continue the study in DIR: runs whose metrics.json says ok or diverged are kept, the "
+                   "others (not run, interrupted, failed) run")
+    w.add_argument("--out", required=True, metavar="DIR", help="the study's folder")
     w.set_defaults(func=_sweep)
+    rep = sub.add_parser(
+        "sweep-report", help="figures of a study, its Pareto front and the best settings under constraints",
+        description="Draw each metric against each swept setting (DIR/report/vs_<key>.png) and the trade-off "
+        "(DIR/report/tradeoff.png: max ‖dτ/dt‖ against a tracking error, one point per run, the Pareto "
+        "front marked); print the front and the run with the lowest tracking error that meets the "
+        "constraints (exit code 1 if none does).")
+    rep.add_argument("dir", help="a folder written by srwbc-viz sweep")
+    rep.add_argument("--max-tau-rate", type=float, default=None, metavar="X", help="max ‖dτ/dt‖ ≤ X [N m/s]")
+    rep.add_argument("--max-position-error", type=float, default=None, metavar="MM",
+                     help="max TCP position error ≤ MM [mm]")
+    rep.add_argument("--max-orientation-error", type=float, default=None, metavar="MRAD",
+                     help="max TCP orientation error ≤ MRAD [mrad]")
+    rep.add_argument("--tracking", default="max_tcp_position_error",
+                     help="the tracking error of the trade-off and of 'best' (default max_tcp_position_error; "
+                     "also rms_tcp_position_error, max_tcp_position_error_inside_singular, "
+                     "max_tcp_orientation_error, ...)")
+    rep.set_defaults(func=_sweep_report)
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")

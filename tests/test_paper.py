@@ -6,8 +6,10 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from srwbc_viz import analysis
@@ -67,6 +69,27 @@ def test_sim1_tracks_through_the_singularity(sim1_runs):
         assert m["max_error_inside_singular"][name] < 0.02
     for name in ("right_tcp_orientation", "left_tcp_orientation"):
         assert m["max_error_inside_singular"][name] < 0.05
+
+
+def test_study_metrics_agree_with_the_paper_metrics_and_see_fading_only_where_there_is_some(sim1_runs):
+    """The study's metrics of a run (any hierarchy: the TCP tasks by their kind) equal Simulation #1's own
+    numbers on sim1, whose TCP tasks are levels 2-5; a hard truncation never fades a direction
+    (activations 0 or 1), the smooth activation does through the singular pass."""
+    for mode in ("smooth", "hard"):
+        log = sim1_runs[mode][0]
+        study, paper = analysis.study_metrics(log), analysis.sim1_metrics(log)
+        assert round(study["max_tau_rate"], 1) == paper["max_tau_rate"]
+        assert round(study["p99_tau_rate"], 1) == paper["p99_tau_rate"]
+        assert study["singular_time_s"] == pytest.approx(paper["singular_time_s"]) and study["singular_time_s"] > 0
+        for kind, names in (("position", ("right_tcp_position", "left_tcp_position")),
+                            ("orientation", ("right_tcp_orientation", "left_tcp_orientation"))):
+            for where in ("inside", "outside"):
+                expected = max(paper[f"max_error_{where}_singular"][n] for n in names)
+                assert study[f"max_tcp_{kind}_error_{where}_singular"] == pytest.approx(expected, abs=6e-5)
+            assert study[f"max_tcp_{kind}_error"] == max(study[f"max_tcp_{kind}_error_{w}_singular"]
+                                                         for w in ("inside", "outside"))
+    assert analysis.study_metrics(sim1_runs["hard"][0])["transition_time_s"] == 0.0
+    assert analysis.study_metrics(sim1_runs["smooth"][0])["transition_time_s"] > 0.1
 
 
 def test_sim1_run_writes_the_figures_and_numbers(sim1_runs):
@@ -140,17 +163,22 @@ def test_compare_command_overlays_the_three_transition_modes(tmp_path):
         assert (tmp_path / mode / "log.npz").exists()
 
 
-def test_sweep_command_runs_the_cases_in_parallel(tmp_path):
-    proc = _cli("sweep", "sim1", "--h-ratio", "0.2:0.6:2", "--workers", "2", "--out", str(tmp_path),
-                "--duration", "1.0")
+def test_sweep_command_runs_the_h_ratio_study_on_ray(tmp_path):
+    """The h/δ study of the README, shortened: srwbc-viz sweep --set controller.activation_width_ratio=...
+    runs the cases as Ray tasks and tabulates the torque-rate peak and the TCP tracking per ratio."""
+    proc = _cli("sweep", "sim1", "--set", "controller.activation_width_ratio=0.2:0.6:2", "--set",
+                "scenario.duration=1.0", "--cpus", "2", "--out", str(tmp_path))
     assert proc.returncode == 0, proc.stderr[-2000:]
-    rows = json.loads((tmp_path / "sweep.json").read_text())["rows"]
-    assert [r["h_ratio"] for r in rows] == [0.2, 0.6]
-    assert all(r["max_tau_rate"] > 0 and r["rms_tcp_error_mm"] > 0 for r in rows)
-    assert "100.0%" in proc.stderr  # the progress bar finished
-    assert (tmp_path / "sweep.png").stat().st_size > 10_000
+    rows = pd.read_csv(tmp_path / "results.csv")
+    assert list(rows["controller.activation_width_ratio"]) == [0.2, 0.6]
+    assert (rows["max_tau_rate"] > 0).all() and (rows["rms_tcp_position_error"] > 0).all()
+    assert "2/2 runs" in proc.stderr  # the progress bar finished
+    for run_dir in rows["run_dir"]:
+        assert (Path(run_dir) / "log.npz").exists()
 
 
 def test_sweep_rejects_a_bad_range(tmp_path):
-    proc = _cli("sweep", "sim1", "--h-ratio", "0.1:1.5:3", "--out", str(tmp_path), timeout=120)
-    assert proc.returncode == 2 and "(0, 1)" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _cli("sweep", "sim1", "--set", "controller.activation_width_ratio=0.1:1.5:3", "--out", str(tmp_path / "s"),
+                timeout=120)
+    assert proc.returncode == 2 and "0 < h/δ < 1" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "s").exists()

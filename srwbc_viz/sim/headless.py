@@ -13,6 +13,7 @@ velocity-controlled joints). ``metrics.json`` adds the scenario's figures and nu
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 from srwbc_viz.sim.engine import Engine
 from srwbc_viz.sim.scenario import Scenario
 
-__all__ = ["Recorder", "run_scenario"]
+__all__ = ["Recorder", "run_many", "run_scenario", "write_json_atomically"]
 
 
 class Recorder:
@@ -94,11 +95,13 @@ def _progress(fraction: float, wall: float, stream) -> None:
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration: float | None = None,
-                 sensing: str = "ideal", progress: bool = True, stream=None) -> tuple[dict, dict]:
-    """Run a scenario headless; write ``log.npz`` and ``metrics.json`` to ``out_dir`` (if given).
+                 sensing: str = "ideal", progress: bool = True, stream=None, *, figures: bool = True,
+                 save_log: bool = True, save_metrics: bool = True) -> tuple[dict, dict]:
+    """Run a scenario headless; with ``out_dir``, analyse it and write ``log.npz``, ``metrics.json`` and
+    the figures there (each can be left out: a parameter study keeps the metrics, writes them itself).
 
     Returns (log arrays, metrics). Stops early, with ``diverged`` set in the metrics, if the
-    simulation diverges.
+    simulation diverges. ``metrics.json`` is written last and atomically (a complete file or none).
     """
     stream = stream or sys.stderr
     engine = Engine(scenario, sensing=sensing)
@@ -141,18 +144,31 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / "log.npz", **log)
+        if save_log:
+            np.savez_compressed(out / "log.npz", **log)
         reference = None
         if scenario.counterfactual_without and not engine.diverged:
             if progress:
                 stream.write(f"counterfactual run without {', '.join(scenario.counterfactual_without)}:\n")
             reference, _ = run_scenario(scenario.without_wrenches(scenario.counterfactual_without),
                                         out / "counterfactual", duration=duration, sensing=sensing,
-                                        progress=progress, stream=stream)
+                                        progress=progress, stream=stream, figures=figures, save_log=save_log)
         if done > 1:
-            metrics.update(analysis.report(log, out, scenario.name, reference))
-        (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+            metrics.update(analysis.report(log, out, scenario.name, reference, figures=figures))
+        if save_metrics:
+            write_json_atomically(out / "metrics.json", metrics)
     return log, metrics
+
+
+def write_json_atomically(path: Path, data: dict) -> None:
+    """Write ``data`` as JSON to ``path`` through a temporary file and a rename: a reader (or a run
+    killed half way) finds the complete file or none."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as f:
+        f.write(json.dumps(data, indent=2) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
 
 
 def _run_job(job: dict) -> dict:
