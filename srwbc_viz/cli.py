@@ -111,7 +111,8 @@ def _sweep(args: argparse.Namespace) -> int:
     counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
     out = Path(args.out)
     print(f"{len(result.rows)} runs: {counts} ({result.ran} run now, {result.resumed} finished before) in "
-          f"{result.wall_time_s:.1f} s; wrote {out / 'results.parquet'}, {out / 'results.csv'}", file=sys.stderr)
+          f"{result.wall_time_s:.1f} s (the runs {result.runs_time_s:.1f} s, after the kernels' warm-up and Ray's "
+          f"start); wrote {out / 'results.parquet'}, {out / 'results.csv'}", file=sys.stderr)
     if result.interrupted:
         print("interrupted: add --resume to the same command to continue", file=sys.stderr)
         return 130

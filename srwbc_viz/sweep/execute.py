@@ -167,13 +167,17 @@ def execute_run(run: dict[str, Any], out: str, metrics_only: bool = False) -> di
 
 @dataclass
 class SweepResult:
-    """What a sweep did: its rows (one per run of the plan) and how many it ran now."""
+    """What a sweep did: its rows (one per run of the plan) and how many it ran now.
+
+    ``wall_time_s`` is all of it; ``runs_time_s`` from the first submission to the last result (without
+    the kernels' warm-up and Ray's start)."""
 
     rows: list[dict[str, Any]]
     ran: int
     resumed: int
     interrupted: bool = False
     wall_time_s: float = 0.0
+    runs_time_s: float = 0.0
     counts: dict[str, int] = field(default_factory=dict)
 
 
@@ -283,6 +287,7 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
     todo = [run for run in plan.runs if not finished_run(out, run)]
     resumed = len(plan.runs) - len(todo)
     t0 = time.perf_counter()
+    runs_time = 0.0
     errors: dict[str, str] = {}
     ran = 0
     interrupted = False
@@ -295,6 +300,7 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
         signal.signal(signal.SIGTERM, _raise_interrupt)
         task = ray.remote(num_cpus=1, max_retries=1, scheduling_strategy="SPREAD")(execute_run)
         progress = _Progress(len(plan.runs), resumed, stream)
+        t_runs = time.perf_counter()
         pending: dict[Any, RunSpec] = {}
         queue = list(todo)
         try:
@@ -317,6 +323,7 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
                     ran += 1
                 progress.draw(ran, len(errors), force=bool(ready))
             progress.draw(ran, len(errors), force=True)
+            runs_time = time.perf_counter() - t_runs
         except KeyboardInterrupt:
             interrupted = True
             for ref in pending:
@@ -328,7 +335,7 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
     rows = [_row(out, run, plan, errors.get(run.run_id)) for run in plan.runs]
     results_table(rows, plan, out)
     counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "diverged", "failed", "pending")}
-    return SweepResult(rows, ran, resumed, interrupted, time.perf_counter() - t0, counts)
+    return SweepResult(rows, ran, resumed, interrupted, time.perf_counter() - t0, runs_time, counts)
 
 
 def _raise_interrupt(signum, frame):

@@ -51,6 +51,7 @@ METRICS = (
     Metric("controller_step_us_median", "controller step, median [µs]"),
 )
 _BY_COLUMN = {m.column: m for m in METRICS}
+LEGEND_MAX = 12  # more series than this are told apart by colour only
 TRACKING = tuple(m.column for m in METRICS if "error" in m.column)
 
 
@@ -132,8 +133,23 @@ def best_run(table, constraints: Constraints, objective: str):
     return rows.loc[rows[objective].idxmin()]
 
 
-def _settings_text(row, keys: list[str]) -> str:
-    return ", ".join(f"{k}={_short(row[k])}" for k in keys) or str(row["scenario"])
+def short_names(keys: list[str]) -> dict[str, str]:
+    """Each dotted key by its shortest trailing part that no other key ends with (``transition`` for
+    ``controller.transition``; ``right_tcp_position.max_reflected_inertia`` when the left one is swept too)."""
+    out = {}
+    for key in keys:
+        parts = key.split(".")
+        for n in range(1, len(parts) + 1):
+            tail = ".".join(parts[-n:])
+            if not any(other != key and (other == tail or other.endswith("." + tail)) for other in keys):
+                break
+        out[key] = tail
+    return out
+
+
+def _settings_text(row, keys: list[str], names: dict[str, str] | None = None) -> str:
+    names = names or {}
+    return ", ".join(f"{names.get(k, k)}={_short(row[k])}" for k in keys) or str(row["scenario"])
 
 
 def _short(value) -> str:
@@ -146,6 +162,7 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    plt.rcParams["axes.formatter.useoffset"] = False  # a nearly constant metric reads as its value
     return plt
 
 
@@ -158,9 +175,14 @@ def figure_against(table, key: str, others: list[str], path: Path) -> None:
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
     position = (lambda v: v) if numeric else {v: k for k, v in enumerate(values)}.__getitem__
     groups = list(rows.groupby(others, sort=False)) if others else [((), rows)]
+    names = short_names([key, *others])
     ncols = 3
     nrows = math.ceil(len(METRICS) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.7 * nrows), squeeze=False)
+    shown = [g for g in groups if len(groups) <= LEGEND_MAX]  # more lines than that: colours only
+    legend_rows = math.ceil(len(shown) / 2) if len(shown) > 1 else 0
+    legend_height = 0.2 * legend_rows + (0.2 if legend_rows else 0.0)  # [in]
+    height = 2.7 * nrows + legend_height
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, height), squeeze=False)
     colors = plt.get_cmap("tab10" if len(groups) <= 10 else "viridis")
     for ax, metric in zip(axes.flat, METRICS, strict=False):
         for g, (name, group) in enumerate(groups):
@@ -172,8 +194,8 @@ def figure_against(table, key: str, others: list[str], path: Path) -> None:
             ax.plot(x, data[metric.column] * metric.scale, ".", color=color, alpha=0.5)
             medians = data.groupby(key, sort=False)[metric.column].median()
             order = sorted(medians.index, key=position)
-            label = ", ".join(f"{k}={_short(v)}" for k, v in zip(others, name if isinstance(name, tuple) else (name,),
-                                                                 strict=True))
+            label = ", ".join(f"{names[k]}={_short(v)}"
+                              for k, v in zip(others, name if isinstance(name, tuple) else (name,), strict=True))
             ax.plot([position(v) for v in order], [medians[v] * metric.scale for v in order], "-", color=color,
                     label=label or None)
         ax.set_ylabel(metric.label, fontsize=8)
@@ -185,46 +207,53 @@ def figure_against(table, key: str, others: list[str], path: Path) -> None:
     for ax in list(axes.flat)[len(METRICS):]:
         ax.axis("off")
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    if labels and len(labels) <= 12:
-        fig.legend(handles, labels, loc="lower right", fontsize=7, frameon=False,
-                   bbox_to_anchor=(0.98, 0.02), ncol=1 if len(labels) <= 6 else 2)
-    fig.suptitle(f"Each metric against {key} ({len(rows)} runs)", fontsize=10)
-    fig.tight_layout()
+    if legend_rows and labels:
+        fig.legend(handles, labels, loc="lower center", fontsize=7, frameon=False, ncol=2)
+    fig.suptitle(f"Each metric against {key} ({len(rows)} runs; lines: medians over repeats)", fontsize=10)
+    fig.tight_layout(rect=(0, legend_height / height, 1, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
 def figure_tradeoff(table, keys: list[str], tracking: str, path: Path) -> None:
-    """max ‖dτ/dt‖ against ``tracking``, one point per usable run, the Pareto front joined and labelled."""
+    """max ‖dτ/dt‖ against ``tracking``, one point per usable run coloured by one setting (the first text
+    setting, else the first), the Pareto front joined, its runs labelled by their varied settings."""
     plt = _plt()
     rows = _usable(table)
     rows = rows[rows[tracking].notna()]
     metric = _BY_COLUMN[tracking]
     front = pareto_front(rows, "max_tau_rate", tracking)
-    fig, ax = plt.subplots(figsize=(8, 5))
-    color_key = keys[0] if keys else "scenario"
+    names = short_names([*keys, "scenario"])
+    varied = [k for k in [*keys, "scenario"] if table[k].nunique() > 1]
+    texts = [k for k in varied if any(isinstance(v, str) for v in table[k])]
+    color_key = (texts or varied or ["scenario"])[0]
+    fig, ax = plt.subplots(figsize=(8, 5.2))
     levels = list(dict.fromkeys(table[color_key]))
     cmap = plt.get_cmap("tab10" if len(levels) <= 10 else "viridis")
     for k, level in enumerate(levels):
         part = rows[rows[color_key] == level]
         color = cmap(k if len(levels) <= 10 else k / max(len(levels) - 1, 1))
         ax.plot(part["max_tau_rate"], part[tracking] * metric.scale, "o", color=color, alpha=0.75, ms=5,
-                label=f"{color_key}={_short(level)}")
+                label=f"{names[color_key]}={_short(level)}" if len(levels) <= LEGEND_MAX else None)
     ax.plot(front["max_tau_rate"], front[tracking] * metric.scale, "-", color="k", lw=1.2, zorder=1)
     ax.plot(front["max_tau_rate"], front[tracking] * metric.scale, "o", mfc="none", mec="k", ms=10, mew=1.5,
             label="Pareto front")
-    if len(front) <= 12:
-        for _, row in front.iterrows():
-            ax.annotate(_settings_text(row, [k for k in keys if table[k].nunique() > 1]),
-                        (row["max_tau_rate"], row[tracking] * metric.scale), fontsize=6,
-                        xytext=(5, 4), textcoords="offset points")
+    if len(front) <= LEGEND_MAX and varied:
+        for j, (_, row) in enumerate(front.iterrows()):  # labels alternate above and below the front
+            ax.annotate("/".join(_short(row[k]) for k in varied),
+                        (row["max_tau_rate"], row[tracking] * metric.scale), fontsize=7,
+                        xytext=(6, 5 if j % 2 == 0 else -11), textcoords="offset points")
+        ax.text(0.01, -0.16, "front labels: " + " / ".join(names[k] for k in varied), transform=ax.transAxes,
+                fontsize=7, va="top")
     if rows["max_tau_rate"].max() > 20 * rows["max_tau_rate"].min() > 0:
         ax.set_xscale("log")
     ax.set_xlabel("max ‖dτ/dt‖ [N m/s]")
     ax.set_ylabel(metric.label.replace("\n", " "))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2 if len(levels) > 6 else 1)
-    ax.set_title(f"Smoothness against tracking: {len(rows)} runs, {len(front)} on the Pareto front", fontsize=10)
+    left_out = len(table) - len(rows)
+    ax.set_title(f"Smoothness against tracking: {len(rows)} runs, {len(front)} on the Pareto front"
+                 + (f" ({left_out} failed, diverged or without the metric left out)" if left_out else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
