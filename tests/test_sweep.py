@@ -28,6 +28,7 @@ from srwbc_viz.sweep.plan import make_plan, parse_grid, validate
 
 SRWBC = [sys.executable, "-m", "srwbc_viz.cli"]
 RAY = str(Path(sys.executable).with_name("ray"))
+START_TRIES = 3  # of a cluster node
 
 
 # ------------------------------------------------------------------------------------ plan (no Ray)
@@ -278,29 +279,36 @@ class RayCluster:
     def __init__(self, root: Path):
         self.root = root
         self.env = {**os.environ, "RAY_AUTH_TOKEN": secrets.token_hex(32), "RAY_USAGE_STATS_ENABLED": "0"}
-        self.port = _free_port()
+        self.port, self.client_port = _free_port(), _free_port()
         self.address = f"127.0.0.1:{self.port}"
         self.nodes: list[subprocess.Popen] = []
 
     def _start(self, name: str, *args: str) -> None:
-        ports = [f"--{option}={_free_port()}" for option in (
-            "node-manager-port", "object-manager-port", "dashboard-agent-listen-port", "dashboard-agent-grpc-port",
-            "runtime-env-agent-port", "metrics-export-port")]
-        log = self.root / f"{name}.log"
-        with log.open("w") as f:
-            self.nodes.append(subprocess.Popen(
-                [RAY, "start", "--block", "--node-ip-address=127.0.0.1", "--num-cpus=1",
-                 "--object-store-memory=100000000", *ports, *args],
-                stdout=f, stderr=subprocess.STDOUT, env=self.env, start_new_session=True))
-        deadline = time.monotonic() + 120
-        while "Ray runtime started" not in log.read_text():
-            assert self.nodes[-1].poll() is None and time.monotonic() < deadline, log.read_text()[-3000:]
-            time.sleep(0.2)
+        """Start one node; on an overloaded host a raylet can miss Ray's fixed 30 s registration timeout and
+        ``ray start`` exits: then try again (fresh ports), up to ``START_TRIES`` times."""
+        for attempt in range(1, START_TRIES + 1):
+            ports = [f"--{option}={_free_port()}" for option in (
+                "node-manager-port", "object-manager-port", "dashboard-agent-listen-port",
+                "dashboard-agent-grpc-port", "runtime-env-agent-port", "metrics-export-port")]
+            log = self.root / f"{name}.{attempt}.log"
+            with log.open("w") as f:
+                node = subprocess.Popen(
+                    [RAY, "start", "--block", "--node-ip-address=127.0.0.1", "--num-cpus=1",
+                     "--object-store-memory=100000000", *ports, *args],
+                    stdout=f, stderr=subprocess.STDOUT, env=self.env, start_new_session=True)
+            self.nodes.append(node)
+            deadline = time.monotonic() + 180
+            while "Ray runtime started" not in log.read_text() and node.poll() is None:
+                assert time.monotonic() < deadline, log.read_text()[-3000:]
+                time.sleep(0.2)
+            if node.poll() is None:
+                return
+            assert attempt < START_TRIES, log.read_text()[-3000:]
 
     def __enter__(self) -> RayCluster:
         try:
             self._start("head", "--head", f"--port={self.port}", "--include-dashboard=false",
-                        f"--ray-client-server-port={_free_port()}", f"--temp-dir={self.root / 'ray'}")
+                        f"--ray-client-server-port={self.client_port}", f"--temp-dir={self.root / 'ray'}")
             self._start("node2", f"--address={self.address}")
         except BaseException:
             self.__exit__()
@@ -323,7 +331,7 @@ def test_a_sweep_across_a_two_node_cluster_killed_half_way_resumes_without_redoi
     the sweep is killed (SIGKILL) once 6 runs have finished, and resumed. The table has 12 rows, all ok,
     from both nodes; every run was computed to the end exactly once (each attempt logs its start and its
     end in the run's folder), the runs finished before the kill were not started again and their metrics
-    are the same bytes."""
+    are the same bytes. The same cluster also takes a sweep through Ray Client (--address ray://...)."""
     root = Path(tempfile.mkdtemp(prefix="srwbc-ray-", dir="/tmp"))  # short: Ray's socket paths must fit
     try:
         with RayCluster(root) as cluster:
@@ -347,9 +355,16 @@ def test_a_sweep_across_a_two_node_cluster_killed_half_way_resumes_without_redoi
                                     cwd=REPO_ROOT, timeout=600)
             assert second.returncode == 0, second.stderr[-3000:]
             assert f"({len(before)} finished before)" in second.stderr
+            client = subprocess.run([*SRWBC, "sweep", "sim1", "--set", "controller.activation_width_ratio=0.3,0.6",
+                                     "--set", "scenario.duration=0.8", "--address",
+                                     f"ray://127.0.0.1:{cluster.client_port}", "--out", str(root / "client")],
+                                    capture_output=True, text=True, env=cluster.env, cwd=REPO_ROOT, timeout=600)
+            assert client.returncode == 0, client.stderr[-3000:]
         table = pd.read_parquet(out / "results.parquet")
         assert len(table) == 12 and set(table["status"]) == {"ok"}
         assert table["node_id"].nunique() == 2
+        through_client = pd.read_parquet(root / "client" / "results.parquet")
+        assert set(through_client["status"]) == {"ok"} and set(through_client["node_id"]) <= set(table["node_id"])
         assert (table["numba_compiles"] == 0).all()
         for run_id in table["run_id"]:
             lines = _attempts(out, run_id)

@@ -292,18 +292,20 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
     ran = 0
     interrupted = False
     if todo:
-        _warm_kernels({label: scenarios[label] for label in dict.fromkeys(r.scenario for r in todo)}, stream)
         import ray
 
-        in_flight_max = _connect(address, cpus)
-        previous = signal.getsignal(signal.SIGTERM)
-        signal.signal(signal.SIGTERM, _raise_interrupt)
-        task = ray.remote(num_cpus=1, max_retries=1, scheduling_strategy="SPREAD")(execute_run)
-        progress = _Progress(len(plan.runs), resumed, stream)
-        t_runs = time.perf_counter()
+        # SIGTERM is an interrupt from here on, also while the kernels warm up and Ray starts (ray.init
+        # installs a handler of its own, so it is set again after it).
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         pending: dict[Any, RunSpec] = {}
-        queue = list(todo)
         try:
+            _warm_kernels({label: scenarios[label] for label in dict.fromkeys(r.scenario for r in todo)}, stream)
+            in_flight_max = _connect(address, cpus)
+            signal.signal(signal.SIGTERM, _raise_interrupt)
+            task = ray.remote(num_cpus=1, max_retries=1, scheduling_strategy="SPREAD")(execute_run)
+            progress = _Progress(len(plan.runs), resumed, stream)
+            t_runs = time.perf_counter()
+            queue = list(todo)
             progress.draw(0, 0, force=True)
             while queue or pending:
                 while queue and len(pending) < in_flight_max:
