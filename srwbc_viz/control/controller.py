@@ -37,6 +37,7 @@ from srwbc_viz.errors import InvalidParameter, InvalidTask, SrwbcError
 __all__ = ["TRANSITION_MODES", "Controller"]
 
 TRANSITION_MODES = {"smooth": kernel.SMOOTH, "hard": kernel.HARD, "dls": kernel.DLS}
+_KERNELS_LOADED = False  # see Controller._load_kernels
 _EXACT_MU_STEP = 1e-6  # [s] central-difference step along q̇ for mu_mode = "exact"
 
 
@@ -87,6 +88,32 @@ class Controller:
         self._forces_set = False
         self._dq_last = np.zeros(self.n)
         self.fused = True
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Load (or compile) every kernel entry point once per process, always in the same order.
+
+        The entry points are compiled (and cached) separately, each with its own copy of the functions it
+        calls; the copy loaded first in a process is the one every later entry point links to. With the
+        kernels' fast-math flags two copies can differ in the last bits, so a process that called, say,
+        ``decompose_at`` before its first step computed torques 1e-12 apart from one that did not. Called on
+        the scratch workspace at the neutral configuration; the controller's state is not touched."""
+        global _KERNELS_LOADED
+        if _KERNELS_LOADED:
+            return
+        ws, aux = self._aux_ws, self._aux
+        q, dq = pin.neutral(self.model), np.zeros(self.n)
+        aux.update(q, dq)
+        w = ws.struct
+        kernel.gather_rows(w, True)
+        kernel.task_errors(w, q)
+        kernel.decompose(w, self._mode)
+        kernel.differentiate_jsharp(w, 1.0, self.params.mu_rate_limit, False)
+        kernel.control_law(w, dq, False)
+        kernel.forward_dynamics(ws.L, aux.C, aux.g, dq, np.zeros(self.n), np.empty(self.n))
+        kernel.step(w, q, dq, self._mode, 1.0, self.params.mu_rate_limit, False, False)
+        ws.Rwarm[:] = np.eye(self.msum)
+        _KERNELS_LOADED = True
 
     @classmethod
     def from_config(cls, model: pin.Model, config) -> Controller:
