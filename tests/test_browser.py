@@ -210,10 +210,13 @@ def set_camera(app: App, gui: Gui, position, look_at) -> None:
 
     if there() and np.allclose(camera.up_direction, (0, 0, 1), atol=1e-3):
         return
-    camera.up_direction = (0.0, 0.0, 1.0)
-    camera.position = position
-    camera.look_at = look_at
+    def point_camera() -> None:  # on viser's event loop (App.call): viser is not safe from other threads
+        camera.up_direction = (0.0, 0.0, 1.0)
+        camera.position = position
+        camera.look_at = look_at
+
     sent = time.time()
+    app.call(point_camera)
     wait_until(lambda: camera.update_timestamp > sent and there(), "the browser camera at the set pose", 30)
     time.sleep(0.5)  # a rendered frame or two at the new pose
 
@@ -276,7 +279,7 @@ def clean(app):
         app.sim.send(C.SetEnabled(name, bool(on)))
         app.sim.send(C.SetThreshold(name, float(value)))
     app.sim.send(C.ClearWrench(None))
-    app.push.reset()  # (a server-side assignment sends no command)
+    app.call(app.push.reset)  # (a server-side assignment sends no command)
     wait_for(app, lambda f: not f["wrench_active"].any() and np.array_equal(f["enabled"], enabled)
              and np.array_equal(f["max_refl_setting"], settings), "the state restored after the test")
 
@@ -321,9 +324,12 @@ def test_page_loads_and_canvas_renders_the_robot(app, gui):
     canvas = shown[: int(box["height"]), : int(box["width"])]
     assert canvas.std() > 10.0, "the canvas looks blank"
     assert len(np.unique(canvas.reshape(-1, 3) // 8, axis=0)) > 100, "too few colours for a rendered scene"
-    try:
+    def show_robot(visible: bool) -> None:
         for h in robot_nodes:
-            h.visible = False
+            h.visible = visible
+
+    try:
+        app.call(show_robot, False)
 
         def robot_gone():
             hidden = _screenshot(gui)
@@ -332,8 +338,7 @@ def test_page_loads_and_canvas_renders_the_robot(app, gui):
 
         hidden, changed = wait_until(robot_gone, "hiding the robot changes the rendered picture", 30)
     finally:
-        for h in robot_nodes:
-            h.visible = True
+        app.call(show_robot, True)
     orange = _robot_hue_pixels(shown, changed, 30.0)   # head (URDF "orange" 0.95 0.55 0.15)
     blue = _robot_hue_pixels(shown, changed, 220.0)    # arm links (URDF "blue" 0.2 0.4 0.8)
     assert orange > 100 and blue > 300, f"robot colours not found where the robot was: {orange=} {blue=}"

@@ -6,13 +6,30 @@ is made of small parts over the same server and telemetry frame: the 3D scene (:
 panels (:mod:`.panels`), the gizmos (:mod:`.gizmos`) and the plots (:mod:`.plots`). Their callbacks only
 send commands; :meth:`App.update` (≥ 30 Hz) reads the newest frame and sets poses and widget values
 inside ``server.atomic()``.
+
+One thread touches viser: its event loop's. viser 1.1.1 is not safe to drive from another thread: its
+message buffer (``viser/infra/_async_message_buffer.py``, ``AsyncMessageBuffer.push``) calls
+``asyncio.Event.set()`` directly in the thread that sets a handle property (besides scheduling the same
+call with ``call_soon_threadsafe``). ``asyncio.Event`` is not thread-safe: ``set()`` iterates the event's
+deque of waiters while, on the loop's thread, each client's message producer adds itself to that deque
+(``await message_event.wait()``). With the update in a thread of its own and 20 clients connected, that
+raised ``RuntimeError: deque mutated during iteration`` in the update thread within a minute and ended the
+server (issue 12). So :meth:`App.update` runs as a task on viser's event loop, every callback is ``async``
+(viser awaits those on its loop; plain functions would run in its thread pool), the widgets are built on
+the loop too, and other threads (tests, notebooks) go through :meth:`App.call`. Every part of an update and
+every callback runs under a :class:`~srwbc_viz.viz.faults.FaultLog`: a failure is logged once, counted and
+shown, and the server keeps serving. Only Ctrl-C or SIGTERM end it.
 """
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
 import socket
 import threading
 import time
+from collections.abc import Callable
+from typing import Any
 
 import viser
 
@@ -22,6 +39,7 @@ from srwbc_viz.model import RobotModel
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.process import SimProcess
 from srwbc_viz.sim.scenario import list_scenarios
+from srwbc_viz.viz.faults import FaultLog
 from srwbc_viz.viz.gizmos import PUSH_STIFFNESS, Gizmos
 from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels
 from srwbc_viz.viz.plots import Plots
@@ -30,7 +48,9 @@ from srwbc_viz.viz.scene import RobotScene
 __all__ = ["PUSH_STIFFNESS", "App", "check_port_free"]
 
 SCENE_HZ = 30.0
-MIN_GAP = 0.005  # [s] at least this long between two scene updates (see App.run)
+MIN_GAP = 0.005  # [s] at least this long between two updates: the event loop serves the callbacks and sends
+                 # the messages in between
+CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
 
@@ -58,6 +78,7 @@ class App:
     Attributes:
         server, sim: The viser server and the loop process.
         controls, tasks, push, plots: The panels. scene, gizmos: The 3D scene and the gizmos of the session.
+        faults: What failed in updates and callbacks (counted, logged once, shown in the status line).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, scenario: str = "free", sensing: str = "ideal"):
@@ -73,15 +94,12 @@ class App:
         if actual != port:  # lost a race for the port: say where we really are
             print(f"srwbc-viz: port {port} was taken; serving on port {actual}")
         self.url = f"http://{host}:{actual}"
-        server = self.server
-        server.scene.set_up_direction("+z")
-        server.initial_camera.position = (1.9, -1.7, 1.65)
-        server.initial_camera.look_at = (0.25, 0.0, 0.95)
-        server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
-        server.scene.add_light_hemisphere("/light/sky")
+        self.faults = FaultLog()
         self._message = ""
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._task: concurrent.futures.Future | None = None
+        self._loop = self.server.get_event_loop()
+        self._loop_thread = self._run_on_loop(threading.get_ident)
         self._generation = -1
         self._robot_source = None
         self._anchors: tuple[str, ...] | None = None
@@ -91,34 +109,63 @@ class App:
         self._since = 0
         self.scene_updates = 0  # frames drawn (the scene update rate, for benchmarks)
         self._last = {"panel": 0.0, "plot": 0.0}
+        try:
+            self.call(self._build)
+        except BaseException:
+            self.server.stop()
+            self.sim.close()
+            raise
 
+    # ----------------------------------------------------------------------------- threads
+    def _run_on_loop(self, fn: Callable[..., Any], *args) -> Any:
+        future: concurrent.futures.Future = concurrent.futures.Future()
+
+        def run() -> None:
+            try:
+                future.set_result(fn(*args))
+            except BaseException as exc:
+                future.set_exception(exc)
+
+        self._loop.call_soon_threadsafe(run)
+        return future.result(timeout=CALL_TIMEOUT)
+
+    def call(self, fn: Callable[..., Any], *args) -> Any:
+        """``fn(*args)`` on viser's event loop (the one thread that may touch viser's handles, see the
+        module's docstring); returns its result. From the loop's own thread, a plain call."""
+        if threading.get_ident() == self._loop_thread:
+            return fn(*args)
+        return self._run_on_loop(fn, *args)
+
+    # ----------------------------------------------------------------------------- building
+    def _build(self) -> None:
+        server = self.server
+        server.scene.set_up_direction("+z")
+        server.initial_camera.position = (1.9, -1.7, 1.65)
+        server.initial_camera.look_at = (0.25, 0.0, 0.95)
+        server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
+        server.scene.add_light_hemisphere("/light/sky")
         server.gui.configure_theme(control_width="large", dark_mode=False)
         tabs = server.gui.add_tab_group()
         self.tab_control = tabs.add_tab("Simulation")
         self.tab_tasks = tabs.add_tab("Tasks")
         self.tab_push = tabs.add_tab("Push")
         self.tab_plots = tabs.add_tab("Plots")
-        self.guard = EditGuard(self._send)
+        self.guard = EditGuard(self._send, self.faults)
         self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(list_scenarios()),
                                      self._scenario_name())
-        self.push = PushPanel(server, self.tab_push, self._send)
+        self.push = PushPanel(server, self.tab_push, self.guard)
         self.plots = Plots(server, self.tab_plots)
+        self.guard.listen(self.controls.gizmo_mode.on_update, lambda _event: self._update_gizmo_visibility(),
+                          "gizmo mode")
+        self.guard.listen(self.push.extra_link.on_update, lambda _event: self._update_gizmo_visibility(),
+                          "extra gizmo link")
 
-        @self.controls.gizmo_mode.on_update
-        def _(_event) -> None:
-            self._update_gizmo_visibility()
-
-        @self.push.extra_link.on_update
-        def _(_event) -> None:
-            self._update_gizmo_visibility()
-
-        @server.on_client_connect
-        def _(_client) -> None:
+        def client_connected(_client) -> None:
             self._last["panel"] = 0.0  # refresh the status line soon
 
+        server.on_client_connect(self.faults.callback("client connect", client_connected))
         self._rebuild()
 
-    # ----------------------------------------------------------------------------- building
     def _scenario_name(self) -> str:
         name = str(self.sim.info.scenario)
         return name if name in list_scenarios() else list_scenarios()[0]
@@ -138,7 +185,7 @@ class App:
             self._robot_source, self._anchors = info.robot, info.anchors
             self.scene = RobotScene(self.server, self.robot, list(info.anchors))
             links = list(self.robot.config.urdf_info.links)
-            self.gizmos = Gizmos(self.server, info, self.scene, links, self._send)
+            self.gizmos = Gizmos(self.server, info, self.scene, links, self.guard)
             points = [a for a in info.anchors if a in links] + [link for link in links if link not in info.anchors]
             self.push.set_points(points, links)
         if self.tasks is not None:
@@ -155,59 +202,83 @@ class App:
 
     # ------------------------------------------------------------------------------ updating
     def update(self) -> None:
-        """Read the newest telemetry and refresh the scene (and, less often, panels and plots)."""
-        for ack in self.sim.poll():
+        """Read the newest telemetry and refresh the scene (and, less often, panels and plots).
+
+        Runs on viser's event loop (:meth:`call` it from elsewhere). Each part runs under the fault log: one
+        that fails is recorded and the others still run.
+        """
+        run = self.faults.run
+        acks = run("messages", self.sim.poll) or []
+        for ack in acks:
             if not ack.ok:
                 self._message = f"rejected: {ack.reason}"
         if not self.sim.alive:
-            self.controls.status.content = f"**{self.sim.death_message()}** — restart the app"
+            run("status", self._show_death)
             return
         if self.sim.info.generation != self._generation:
             with self.server.atomic():
-                self._rebuild()
-        frames, self._since = self.sim.telemetry.since(self._since)
-        self.plots.add(frames)
+                run("rebuild", self._rebuild)
+        got = run("telemetry", self.sim.telemetry.since, self._since)
+        if got is None:
+            return
+        frames, self._since = got
+        run("plots", self.plots.add, frames)
         frame = frames[-1] if frames else self.sim.telemetry.latest()
         if frame is None:
             return
         now = time.time()
         self.scene_updates += 1
         with self.server.atomic():
-            self.scene.update(frame)
-            self.gizmos.follow(frame)
+            run("scene", self.scene.update, frame)
+            run("gizmos", self.gizmos.follow, frame)
             if now - self._last["panel"] >= 1.0 / PANEL_HZ:
                 self._last["panel"] = now
-                self.controls.show(frame, self._message)
-                self.tasks.show(frame)
+                run("controls", self.controls.show, frame, self._notices(), self._status_extra())
+                run("tasks", self.tasks.show, frame)
             if now - self._last["plot"] >= 1.0 / PLOT_HZ and self.plots.ready:
                 self._last["plot"] = now
-                self.plots.show()
+                run("plots", self.plots.show)
+
+    def _notices(self) -> str:
+        """The messages under the controls: the last rejection, the last GUI failure."""
+        return "  \n".join(text for text in (self._message, self.faults.summary()) if text)
+
+    def _status_extra(self) -> str:
+        """The end of the status line: what went wrong so far, if anything."""
+        return f" · GUI errors {self.faults.count}" if self.faults.count else ""
+
+    def _show_death(self) -> None:
+        self.controls.status.content = f"**{self.sim.death_message()}** — restart the app"
 
     # ------------------------------------------------------------------------------ running
-    def run(self) -> None:
-        """Update until :meth:`stop` (or Ctrl-C)."""
+    async def _update_forever(self) -> None:
+        """:meth:`update` at SCENE_HZ on viser's event loop until :meth:`stop`."""
         period = 1.0 / SCENE_HZ
         due = time.perf_counter()
         while not self._stop.is_set():
             try:
                 self.update()
-            except SrwbcError as exc:
-                self._message = str(exc)
-            # Fixed-rate deadlines (the wait's overshoot does not accumulate). viser sends nothing
-            # while any thread is inside server.atomic(), so after an update that overran its slot
-            # the loop still pauses MIN_GAP: the callbacks' messages (a widget reset by "Clear
-            # wrench", say) go out between updates instead of waiting for a quiet moment.
+            except Exception as exc:  # (update guards its parts; this is for a bug between them)
+                self.faults.record("update", exc)
+            # Fixed-rate deadlines (the wait's overshoot does not accumulate); after an update that
+            # overran its slot the loop still yields MIN_GAP to the callbacks and the message producers.
             due += period
             now = time.perf_counter()
             if due < now + MIN_GAP:
                 due = now + MIN_GAP
-            self._stop.wait(due - now)
+            await asyncio.sleep(due - now)
 
     def start(self) -> App:
-        """Run the update loop in a background thread (for tests and notebooks)."""
-        self._thread = threading.Thread(target=self.run, name="srwbc-gui-update", daemon=True)
-        self._thread.start()
+        """Start updating (on viser's event loop) and return at once (for tests and notebooks)."""
+        if self._task is None:
+            self._task = asyncio.run_coroutine_threadsafe(self._update_forever(), self._loop)
         return self
+
+    def run(self) -> None:
+        """Update until :meth:`request_stop` (or Ctrl-C, raised here)."""
+        self.start()
+        while not self._stop.wait(0.25):
+            pass
 
     def request_stop(self) -> None:
         """Ask :meth:`run` to return (safe from a signal handler)."""
@@ -215,7 +286,10 @@ class App:
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        if self._task is not None:
+            try:
+                self._task.result(timeout=5)
+            except (concurrent.futures.TimeoutError, concurrent.futures.CancelledError):
+                self._task.cancel()
         self.server.stop()
         self.sim.close()

@@ -16,7 +16,7 @@ import viser.transforms as vtf
 from srwbc_viz.control import Task
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import SessionInfo
-from srwbc_viz.viz.panels import Send
+from srwbc_viz.viz.panels import EditGuard
 from srwbc_viz.viz.scene import RobotScene, rotmat_to_wxyz
 
 __all__ = ["PUSH_DAMPING", "PUSH_GIZMO_SCALE", "PUSH_STIFFNESS", "Gizmos"]
@@ -32,12 +32,13 @@ class Gizmos:
 
     Args:
         server: The viser server. info: The session. scene: Its robot scene (link poses for the extra
-        gizmo). links: Links that can be pushed. send: Where commands go.
+        gizmo). links: Links that can be pushed. guard: Wires the callbacks and sends the commands.
     """
 
     def __init__(self, server: viser.ViserServer, info: SessionInfo, scene: RobotScene, links: list[str],
-                 send: Send):
-        self.server, self.info, self.scene, self.send = server, info, scene, send
+                 guard: EditGuard):
+        self.server, self.info, self.scene, self.guard = server, info, scene, guard
+        self.send = guard.send
         self.tasks = [Task.from_spec(spec) for spec in info.tasks]
         self.extra_link = "(none)"
         self.dragging: set[str] = set()
@@ -61,8 +62,7 @@ class Gizmos:
                                                          disable_rotations=True, depth_test=False, line_width=3.0)
         wrench_id = f"drag:{name}"
 
-        @gizmo.on_update
-        def _(event) -> None:
+        def dragged(event) -> None:
             target = link if link is not None else self.extra_link
             if target == "(none)":
                 return
@@ -74,6 +74,7 @@ class Gizmos:
             self.send(C.SpringWrench(wrench_id, target, target=tuple(float(x) for x in gizmo.position),
                                      stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING))
 
+        self.guard.listen(gizmo.on_update, dragged, "push gizmo")
         return gizmo
 
     def _make_target(self, anchor: str):
@@ -81,8 +82,7 @@ class Gizmos:
         key = f"target:{anchor}"
         tasks = [t for t in self.tasks if t.anchor == anchor]
 
-        @gizmo.on_update
-        def _(event) -> None:
+        def dragged(event) -> None:
             if event.phase == "end":
                 self.dragging.discard(key)
                 return
@@ -94,6 +94,7 @@ class Gizmos:
                 if reference is not None:
                     self.send(C.SetTarget(task.name, _tuples(reference)))
 
+        self.guard.listen(gizmo.on_update, dragged, "target gizmo")
         return gizmo
 
     def set_visibility(self, mode: str, extra_link: str) -> None:

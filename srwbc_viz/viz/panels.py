@@ -17,6 +17,7 @@ import viser
 from srwbc_viz.control import Task
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import STATUS_DIVERGED, STATUS_PAUSED, TRANSITION_CODES, SessionInfo
+from srwbc_viz.viz.faults import FaultLog
 
 __all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels"]
 
@@ -30,27 +31,38 @@ Send = Callable[[C.Command], object]
 
 
 class EditGuard:
-    """Sends a command when a person edits a widget, and keeps the engine's value from overwriting the
-    widget for EDIT_HOLD seconds after that (their command is on its way; resetting the widget to the
-    engine's older value meanwhile would make it flicker back)."""
+    """Wires the widgets' callbacks: every one runs on viser's event loop (``async``, see
+    :mod:`srwbc_viz.viz.app`) under the GUI's fault log, and a command goes out only when a *person*
+    changed a widget.
 
-    def __init__(self, send: Send):
+    A widget a person just edited is not overwritten by the engine's value for EDIT_HOLD seconds (their
+    command is on its way; resetting the widget to the engine's older value meanwhile would make it
+    flicker back).
+    """
+
+    def __init__(self, send: Send, faults: FaultLog):
         self.send = send
+        self.faults = faults
         self._edited: dict[int, float] = {}  # id(widget) -> when a person last edited it
+
+    def listen(self, register: Callable, fn: Callable[[object], None], part: str = "callback") -> None:
+        """Register ``fn(event)`` with viser (``register`` is e.g. ``button.on_click``) to run on viser's
+        event loop, its failures recorded in the fault log under ``part``."""
+        register(self.faults.callback(part, fn))
 
     def on_edit(self, handle, make_command: Callable[[object], C.Command]) -> None:
         """Send ``make_command(value)`` when a *person* changes ``handle`` (app-side syncs have no
-        client). Async, so it runs on viser's event loop right after viser stored the person's value —
-        a thread-pool callback could read ``handle.value`` only after :meth:`sync` had reset it to the
-        engine's older value, and drop the edit."""
+        client). On viser's event loop right after viser stored the person's value — a thread-pool
+        callback could read ``handle.value`` only after :meth:`sync` had reset it to the engine's older
+        value, and drop the edit."""
 
-        async def callback(event) -> None:
+        def callback(event) -> None:
             if event.client is None:
                 return
             self._edited[id(handle)] = time.monotonic()
             self.send(make_command(handle.value))
 
-        handle.on_update(callback)
+        self.listen(handle.on_update, callback, "widget")
 
     def sync(self, handle, value) -> None:
         """Show the engine's value, unless a person edited the widget in the last EDIT_HOLD seconds."""
@@ -79,15 +91,16 @@ class ControlPanel:
             self.gizmo_mode = gui.add_dropdown("Gizmos", GIZMO_MODES, initial_value=GIZMO_MODES[0])
             self.messages = gui.add_markdown("")
 
-        @buttons.on_click
-        def _(event) -> None:
+        def run_button(event) -> None:
             value = event.target.value
             guard.send({"Pause": C.Pause(), "Play": C.Resume(), "Step": C.SingleStep(1), "Reset": C.Reset()}[value])
 
-        @self.alert_reset.on_click
-        def _(_event) -> None:
+        def reset_after_divergence(_event) -> None:
             guard.send(C.Reset())
             guard.send(C.Resume())
+
+        guard.listen(buttons.on_click, run_button, "run buttons")
+        guard.listen(self.alert_reset.on_click, reset_after_divergence, "reset button")
 
         guard.on_edit(self.speed, lambda v: C.SetSpeed(float(v)))
         guard.on_edit(self.scenario, lambda v: C.LoadScenario(v))
@@ -99,14 +112,16 @@ class ControlPanel:
         """"push", "targets" or "off"."""
         return ("push", "targets", "off")[GIZMO_MODES.index(self.gizmo_mode.value)]
 
-    def show(self, frame: np.ndarray, message: str) -> None:
+    def show(self, frame: np.ndarray, message: str, status_extra: str = "") -> None:
+        """Show a telemetry frame; ``message`` goes under the controls, ``status_extra`` (e.g. the GUI's
+        error count) at the end of the status line."""
         status = int(frame["status"])
         state = {STATUS_PAUSED: "paused", STATUS_DIVERGED: "diverged"}.get(status, "running")
         clients = len(self.server.get_clients())
         self.status.content = (
             f"**{state}** · t = {frame['t']:.2f} s · realtime factor {frame['rtf']:.2f} · "
             f"controller {frame['ctrl_us']:.0f} µs/step · tick p99 {frame['tick_p99_us']:.0f} µs · "
-            f"lag events {int(frame['lag_events'])} · clients {clients}")
+            f"lag events {int(frame['lag_events'])} · clients {clients}{status_extra}")
         paused_by = frame["message"].decode()
         self.alert.content = f"⚠️ **The simulation paused itself** — {paused_by}" if paused_by else ""
         self.alert.visible = bool(paused_by)
@@ -195,9 +210,9 @@ class TaskPanels:
 class PushPanel:
     """Tab *Push*: a constant wrench (world axes) at an interaction point, set with six sliders."""
 
-    def __init__(self, server: viser.ViserServer, tab, send: Send):
+    def __init__(self, server: viser.ViserServer, tab, guard: EditGuard):
         gui = server.gui
-        self.send = send
+        self.send = guard.send
         self._wrench: dict[str, np.ndarray] = {}  # per interaction point: the slider values set there
         with tab:
             gui.add_markdown("Drag a gizmo (Gizmos: push) to pull a point with a spring; "
@@ -211,26 +226,27 @@ class PushPanel:
             clear_all = gui.add_button("Clear all wrenches")
             self.extra_link = gui.add_dropdown("Extra push gizmo at link", ("(none)",), initial_value="(none)")
         for slider in self.sliders:
-            slider.on_update(self._on_slider)
+            guard.listen(slider.on_update, self._on_slider, "wrench slider")
 
-        @self.point.on_update
-        def _(event) -> None:
+        def point_changed(event) -> None:
             if event.client is None:
                 return
             for slider, v in zip(self.sliders, self._wrench.get(self.point.value, np.zeros(6)), strict=True):
                 slider.value = float(v)  # a server-side assignment: the slider callback ignores it
 
-        @clear.on_click
-        def _(_event) -> None:
+        def clear_wrench(_event) -> None:
             link = self.point.value
             self._wrench.pop(link, None)
             self._zero_sliders()
             self.send(C.ClearWrench(f"sliders:{link}"))
 
-        @clear_all.on_click
-        def _(_event) -> None:
+        def clear_all_wrenches(_event) -> None:
             self.reset()
             self.send(C.ClearWrench(None))
+
+        guard.listen(self.point.on_update, point_changed, "interaction point")
+        guard.listen(clear.on_click, clear_wrench, "clear wrench")
+        guard.listen(clear_all.on_click, clear_all_wrenches, "clear all wrenches")
 
     def set_points(self, points: list[str], links: list[str]) -> None:
         """The interaction points (task anchors first, then the other links) and the extra gizmo's links."""
