@@ -101,3 +101,17 @@ def test_a_failing_part_is_logged_once_counted_shown_and_the_rest_keeps_running(
     wait_until(lambda: f"GUI errors {app.faults.count}" in app.controls.status.content, "the count in the status")
     updates = app.scene_updates
     wait_until(lambda: app.scene_updates > updates + 10, "the scene still updating")
+
+
+def test_a_value_outside_a_widgets_range_is_named_and_refused(app):
+    """What a person can type into a slider's number field but the widget cannot hold: NaN, infinities,
+    values beyond its range; in range is fine."""
+    from srwbc_viz.viz.panels import out_of_range
+
+    fx = app.push.sliders[0]
+    threshold = app.tasks.levels[3].threshold
+    assert out_of_range(fx, 150.0) is None and out_of_range(threshold, 30.0) is None
+    assert "not a finite number" in out_of_range(fx, float("nan"))
+    assert "not a finite number" in out_of_range(fx, float("-inf"))
+    assert "outside the field's range [-200, 200]" in out_of_range(fx, 1e300)
+    assert "max reflected [kg]: 1e+300 is outside the field's range [1, 100]" in out_of_range(threshold, 1e300)

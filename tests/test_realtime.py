@@ -108,6 +108,9 @@ def test_divergence_pauses_with_a_message_and_reset_recovers(sim):
     ack = sim.request(C.Resume())
     ok, reason = ack.ok, ack.reason
     assert not ok and "reset" in reason
+    for cmd in (C.SingleStep(5), C.SetThreshold("left_tcp_position", 30.0)):
+        ack = sim.request(cmd)
+        assert not ack.ok and "diverged" in ack.reason
     sim.request(C.Reset())
     sim.request(C.Resume())
     frame = wait_for(sim, lambda f: f["status"] == STATUS_RUNNING and f["t"] > 0.2)
@@ -139,6 +142,38 @@ def test_load_scenario_replaces_the_telemetry(sim):
     assert not ok and "no scenario" in reason
 
 
+def test_a_command_for_a_replaced_scenario_run_is_refused(sim):
+    """A command sent for the session before a scenario switch is refused by the new session and
+    changes nothing there; sent for the new session it is applied; loop-level commands (pause, speed)
+    mean the same in any session."""
+    old = sim.info.session
+    assert sim.request(C.LoadScenario("free")).ok
+    new = sim.info.session
+    assert new and new != old
+    ack = sim.request(C.SetThreshold("left_tcp_position", 40.0), session=old)
+    assert not ack.ok and "has ended" in ack.reason and "nothing was applied" in ack.reason
+    time.sleep(0.1)
+    assert sim.latest()["max_refl_setting"][3] == 25.0
+    assert sim.request(C.SetThreshold("left_tcp_position", 40.0), session=new).ok
+    wait_for(sim, lambda f: f["max_refl_setting"][3] == 40.0)
+    assert sim.request(C.Pause(), session=old).ok
+    wait_for(sim, lambda f: f["status"] == STATUS_PAUSED)
+    assert sim.request(C.Resume(), session=old).ok
+    assert sim.request(C.SetThreshold("left_tcp_position", 25.0)).ok
+
+
+def test_commands_that_fail_their_own_checks_are_not_sent(sim):
+    """NaN, infinity and absurd values never reach the loop: SimProcess.send raises CommandError and
+    request answers with the reason."""
+    for cmd, reason in ((C.SetThreshold("left_tcp_position", float("nan")), "out of range"),
+                        (C.ApplyWrench("w", "left_tcp", force=(1e300, 0.0, 0.0)), "magnitude"),
+                        (C.SetSpeed(float("inf")), "finite"), (C.SingleStep(0), "1..10000")):
+        with pytest.raises(C.CommandError, match=reason):
+            sim.send(cmd)
+        ack = sim.request(cmd)
+        assert not ack.ok and reason in ack.reason
+
+
 def test_parent_detects_a_dead_loop_process():
     sp = SimProcess("free")
     try:
@@ -146,7 +181,7 @@ def test_parent_detects_a_dead_loop_process():
         os.kill(sp.process.pid, signal.SIGKILL)
         sp.process.join(timeout=10)
         assert not sp.alive
-        assert "exit code -9" in sp.death_message()
+        assert "SIGKILL" in sp.death_message()
         with pytest.raises(SrwbcError, match="died"):
             sp.request(C.Pause(), timeout=2.0)
     finally:

@@ -3,7 +3,9 @@ observer, scenarios and headless runs."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import subprocess
 import sys
 
@@ -11,7 +13,7 @@ import numpy as np
 import pytest
 
 from srwbc_viz.config import REPO_ROOT
-from srwbc_viz.errors import ConfigError
+from srwbc_viz.errors import ConfigError, SrwbcError
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.engine import Engine
 from srwbc_viz.sim.headless import run_scenario
@@ -97,6 +99,27 @@ BAD_COMMANDS = [
     (C.SetTransition("soft"), "'smooth', 'hard', 'dls'"),
     (C.ClearWrench("ghost"), "no wrench"),
     (C.Pause(), "not an engine command"),
+    (C.SetThreshold("left_tcp_position", 1e300), "≤ 1e+06"),
+    (C.SetThreshold("left_tcp_position", float("inf")), "out of range"),
+    (C.SetThreshold("left_tcp_position", "25"), "expected a number"),
+    (C.SetActivationWidth("posture", float("nan")), "0 < h/δ < 1"),
+    (C.SetGains("right_tcp_position", stiffness=(1e300, 1.0, 1.0)), "≤ 1e+07"),
+    (C.SetGains("right_tcp_position", damping=(float("nan"), 1.0, 1.0)), "finite"),
+    (C.SetGains("right_tcp_position", stiffness=(500.0,) * 3, damping=(-1.0, 2.0, 3.0)), "≥ 0"),
+    (C.ApplyWrench("w", "left_tcp", force=(float("nan"), 0.0, 0.0)), "finite"),
+    (C.ApplyWrench("w", "left_tcp", torque=(0.0, float("-inf"), 0.0)), "finite"),
+    (C.ApplyWrench("w", "left_tcp", point=(0.0, 0.0, 1e300)), "magnitude"),
+    (C.ApplyWrench("x" * 40, "left_tcp"), "at most 32 bytes"),
+    (C.SpringWrench("s", "left_tcp", target=(0.0, 0.0, float("nan"))), "finite"),
+    (C.SpringWrench("s", "left_tcp", target=(0.0, 0.0, 1.0), stiffness=float("inf")), "finite"),
+    (C.SpringWrench("s", "left_tcp", target=(0.0, 0.0, 1.0), damping=-1.0), "in [0, 10000]"),
+    (C.SetTarget("left_tcp_position", (float("nan"), 0.0, 1.0)), "finite"),
+    (C.SetTarget("left_tcp_position", (1e300, 0.0, 1.0)), "in [-100, 100]"),
+    (C.SetTarget("nose", (0.0, 0.0, 1.0)), "unknown task"),
+    (C.SetEnabled("posture", 2), "true or false"),
+    (C.SetNullSpaceCompliance("yes"), "expected true or false"),
+    (C.RestoreState(0.0, (0.0,) * 3, (0.0,) * 3, (True,) * 6, (25.0,) * 6, (0.4,) * 6), "needs 20 values"),
+    (C.RestoreState(0.0, (float("nan"),) * 20, (0.0,) * 20, (True,) * 6, (25.0,) * 6, (0.4,) * 6), "finite"),
 ]
 
 
@@ -115,6 +138,115 @@ def test_bad_commands_are_rejected_with_a_reason_and_never_applied(free, cmd, re
              e.controller.params)
     for a, b in zip(before, after, strict=True):
         assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+
+
+def test_a_rejected_gain_pair_changes_neither_gain(free):
+    """SetGains with a valid stiffness and an invalid damping is rejected as a whole: the stiffness
+    is not written either."""
+    e = Engine(free)
+    K0, D0 = e.controller.gains("right_tcp_position")
+    with pytest.raises(C.CommandError, match="≥ 0"):
+        e.apply(C.SetGains("right_tcp_position", stiffness=(500.0,) * 3, damping=(-1.0, 2.0, 3.0)))
+    K1, D1 = e.controller.gains("right_tcp_position")
+    assert np.array_equal(K0, K1) and np.array_equal(D0, D1)
+
+
+def test_a_diverged_engine_refuses_everything_but_reset_and_clearing_wrenches(free):
+    """After a divergence a command that changes the simulation is refused with the reason; clearing
+    wrenches and Reset are accepted, and after the reset the commands are accepted again."""
+    e = Engine(free)
+    e.apply(C.ApplyWrench("w", "left_tcp", force=(0.0, 10.0, 0.0)))
+    e.apply(C.SetGains("posture", damping=(1e5,) * 20))
+    with pytest.raises(SrwbcError, match="diverged"):
+        run(e, 1.0)
+    for cmd in (C.SetThreshold("left_tcp_position", 30.0), C.SetEnabled("posture", False), C.SetTransition("hard"),
+                C.ApplyWrench("v", "left_tcp"), C.SetTarget("left_tcp_position", (0.4, 0.3, 1.0))):
+        with pytest.raises(C.CommandError, match=r"diverged .* reset it first"):
+            e.apply(cmd)
+    assert e.controller.max_reflected_inertia("left_tcp_position") == 25.0 and e.controller.enabled("posture")
+    e.apply(C.ClearWrench(None))
+    e.apply(C.Reset())
+    e.apply(C.SetThreshold("left_tcp_position", 30.0))
+    run(e, 0.1)
+    assert e.diverged is None
+
+
+def _restore_of(e: Engine) -> C.RestoreState:
+    ctrl, sched = e.controller, e.controller.schedule
+    q, dq = e.world.state()
+    targets = tuple((name, tuple(map(float, pos))) for name, pos in e.targets.items())
+    return C.RestoreState(e.t, tuple(map(float, q)), tuple(map(float, dq)), tuple(bool(x) for x in sched.enabled),
+                          tuple(map(float, sched.max_reflected_inertia)),
+                          tuple(map(float, sched.activation_width_ratio)), ctrl.params.transition,
+                          ctrl.params.null_space_compliance, targets)
+
+
+def test_restore_puts_a_new_engine_into_the_published_state_without_its_wrenches(free):
+    """An engine restored from another's state has its time, joint state, task settings, targets and
+    modes, no wrench, and runs on from there: with the same wrench-free input it follows the original
+    engine closely (only the numerical derivative's history differs)."""
+    a = Engine(free)
+    run(a, 0.3)
+    a.apply(C.ApplyWrench("w", "right_tcp", force=(0.0, 0.0, 30.0)))
+    a.apply(C.SetEnabled("left_tcp_orientation", False))
+    a.apply(C.SetThreshold("left_tcp_position", 30.0))
+    a.apply(C.SetActivationWidth("posture", 0.6))
+    a.apply(C.SetTransition("dls"))
+    a.apply(C.SetTarget("left_tcp_position", tuple(a.world.link_pose("left_tcp")[0] + [0.02, 0.0, 0.0])))
+    run(a, 1.5)
+    a.apply(C.ClearWrench("w"))
+    state = _restore_of(a)
+    b = Engine(free)
+    run(b, 0.2)
+    b.apply(C.ApplyWrench("x", "left_tcp", force=(5.0, 0.0, 0.0)))
+    b.apply(state)
+    assert b.t == a.t and not b.wrenches and not b.springs
+    for x, y in zip(b.world.state(), a.world.state(), strict=True):
+        assert np.array_equal(x, y)
+    sa, sb = a.controller.schedule, b.controller.schedule
+    assert np.array_equal(sa.enabled, sb.enabled) and np.array_equal(sa.max_reflected_inertia, sb.max_reflected_inertia)
+    assert np.array_equal(sa.activation_width_ratio, sb.activation_width_ratio)
+    assert b.controller.params.transition == "dls" and set(b.targets) == {"left_tcp_position"}
+    run(a, 0.5)
+    run(b, 0.5)
+    assert b.diverged is None and np.abs(a.world.state()[0] - b.world.state()[0]).max() < 1e-3
+
+
+def test_a_refused_restore_changes_nothing(free):
+    """A state that does not fit (a task too few) or is not finite is refused before anything changes."""
+    e = Engine(free)
+    run(e, 0.1)
+    e.apply(C.SetThreshold("left_tcp_position", 30.0))
+    good = _restore_of(e)
+    before = (e.t, *e.world.state(), e.controller.schedule.max_reflected_inertia.copy())
+    for bad in (dataclasses.replace(good, enabled=good.enabled[:-1]),
+                dataclasses.replace(good, dq=(math.inf,) + good.dq[1:]),
+                dataclasses.replace(good, targets=(("nose", (0.0, 0.0, 1.0)),))):
+        with pytest.raises(C.CommandError):
+            e.apply(bad)
+        after = (e.t, *e.world.state(), e.controller.schedule.max_reflected_inertia)
+        assert all(np.array_equal(x, y) for x, y in zip(before, after, strict=True))
+
+
+def test_a_scenario_event_that_cannot_be_applied_is_skipped_not_raised(tmp_path):
+    """Clearing a wrench that a person already cleared (its scenario event comes later) does not stop
+    the simulation: the event is skipped and recorded."""
+    path = tmp_path / "events.toml"
+    path.write_text(f'''[scenario]
+name = "events"
+robot = "{REPO_ROOT / 'static_config' / 'robot.toml'}"
+controller = "{REPO_ROOT / 'static_config' / 'controller.toml'}"
+duration = 1.0
+[[event]]
+t = 0.1
+wrench = {{ id = "w", link = "right_tcp", force = [0.0, 0.0, 20.0] }}
+until = 0.3
+''')
+    e = Engine(load_scenario(path))
+    run(e, 0.2)
+    e.apply(C.ClearWrench(None))
+    run(e, 0.2)
+    assert e.diverged is None and len(e.skipped_events) == 1 and "no wrench 'w'" in e.skipped_events[0]
 
 
 def test_divergence_pauses_and_reset_recovers(free):

@@ -173,13 +173,14 @@ class Controller:
         """Replace K̄ᵢ and/or D̄ᵢ (m numbers or an m×m matrix)."""
         i = self.index(task)
         t, s, ws = self.tasks[i], self.hierarchy.block(i), self.workspace
-        try:
-            for key, value, target in (("stiffness", stiffness, ws.Kbar), ("damping", damping, ws.Dbar)):
-                if value is not None:
-                    gain = t.gain(value, key, t.dim, t.spec.options)
-                    target[s, s] = replace(t.spec, **{key: gain}).matrix(key)
+        try:  # both validated before either is written: a rejected pair changes nothing
+            new = [(target, replace(t.spec, **{key: t.gain(value, key, t.dim, t.spec.options)}).matrix(key))
+                   for key, value, target in (("stiffness", stiffness, ws.Kbar), ("damping", damping, ws.Dbar))
+                   if value is not None]
         except InvalidParameter as exc:
             raise exc.within(f"task {t.name!r}") from None
+        for target, matrix in new:
+            target[s, s] = matrix
 
     def gains(self, task: str | int) -> tuple[np.ndarray, np.ndarray]:
         """(K̄ᵢ, D̄ᵢ) of a task (copies)."""

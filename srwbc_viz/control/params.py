@@ -18,8 +18,8 @@ from typing import Any
 
 from srwbc_viz.errors import InvalidParameter
 
-__all__ = ["CONTROLLER_PARAMETERS", "MU_MODES", "TASK_PARAMETERS", "TRANSITIONS", "ControllerParams", "Parameter",
-           "type_name"]
+__all__ = ["CONTROLLER_PARAMETERS", "MAX_DAMPING", "MAX_REFLECTED_INERTIA", "MAX_STIFFNESS", "MU_MODES",
+           "TASK_PARAMETERS", "TRANSITIONS", "ControllerParams", "Parameter", "type_name"]
 
 #: Transition modes: the paper's smooth activation (17), step truncation at δ, damped least squares.
 TRANSITIONS = ("smooth", "hard", "dls")
@@ -93,14 +93,20 @@ CONTROLLER_PARAMETERS: dict[str, Parameter] = {p.key: p for p in (
     _P("mu_mode", str, choices=MU_MODES),
     _P("mu_rate_limit", float, "> 0 [1/s²] (inf: off)", lambda x: x > 0, unit="1/s²"),
 )}
+#: Largest values a person can mean (anything beyond is a typo, e.g. 1e300 typed into a field): a
+#: reflected mass/inertia limit [kg or kg m²], a stiffness [N/m or Nm/rad], a damping [Ns/m or Nms/rad].
+MAX_REFLECTED_INERTIA = 1e6
+MAX_STIFFNESS = 1e7
+MAX_DAMPING = 1e6
 #: Per-task parameters (the gains' entries are checked with ``gain``), by key.
 TASK_PARAMETERS: dict[str, Parameter] = {p.key: p for p in (
-    _P("max_reflected_inertia", float, "> 0 [kg for translations, kg m² for rotations]", positive),
+    _P("max_reflected_inertia", float, f"> 0 and ≤ {MAX_REFLECTED_INERTIA:g} [kg for translations, kg m² for "
+       "rotations]", lambda x: 0 < x <= MAX_REFLECTED_INERTIA),
     _P("activation_width_ratio", float, "0 < h/δ < 1", lambda x: 0 < x < 1),
     _P("impedance_only", bool),
     _P("enabled", bool),
-    _P("stiffness", float, "≥ 0 [N/m or Nm/rad]", non_negative),
-    _P("damping", float, "≥ 0 [Ns/m or Nms/rad]", non_negative),
+    _P("stiffness", float, f"≥ 0 and ≤ {MAX_STIFFNESS:g} [N/m or Nm/rad]", lambda x: 0 <= x <= MAX_STIFFNESS),
+    _P("damping", float, f"≥ 0 and ≤ {MAX_DAMPING:g} [Ns/m or Nms/rad]", lambda x: 0 <= x <= MAX_DAMPING),
 )}
 
 

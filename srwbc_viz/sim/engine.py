@@ -210,6 +210,7 @@ class Engine:
         self.world.set_state(q0, dq_ref, 0.0)
         self.t = 0.0
         self._events = list(sc.events)
+        self.skipped_events: list[str] = []  # scenario events that could not be applied (and why)
         self.wrenches: dict[str, Wrench] = {}
         self.springs: dict[str, _Spring] = {}
         self.targets: dict[str, np.ndarray] = {}
@@ -224,6 +225,49 @@ class Engine:
         self.tau_rate = 0.0
         self._had_wrenches = True
 
+    def restore(self, state: C.RestoreState) -> None:
+        """The scenario at time ``state.t`` in the published state ``state`` (see
+        :class:`~srwbc_viz.sim.commands.RestoreState`): trajectory and pending events from ``t`` on, the
+        joint state, every task's settings and target, the modes; no wrenches, no fades in progress.
+
+        Everything is checked before anything changes: on CommandError the engine is as it was.
+        """
+        state.validate()
+        ctrl, n, r = self.controller, self.n, len(self.controller.tasks)
+        q, dq = np.array(state.q, dtype=float), np.array(state.dq, dtype=float)
+        for what, values, size in (("q", q, n), ("q̇", dq, n), ("enabled", state.enabled, r),
+                                   ("max_reflected_inertia", state.max_reflected_inertia, r),
+                                   ("activation_width_ratio", state.activation_width_ratio, r)):
+            if len(values) != size:
+                raise C.CommandError(f"a restored {what} needs {size} values (this scenario's), got {len(values)}")
+        targets = {}
+        for name, position in state.targets:
+            if name not in ctrl.task_names:
+                raise C.CommandError(f"unknown task {name!r}; tasks: {', '.join(ctrl.task_names)}")
+            try:
+                targets[name] = ctrl.task(name).make_reference(np.asarray(position, dtype=float)).position
+            except SrwbcError as exc:
+                raise C.CommandError(str(exc)) from None
+        if state.null_space_compliance and not ctrl.hierarchy.ends_with_full_posture:
+            raise C.CommandError("null-space compliance (30) needs an n-DOF posture task on the lowest level")
+        self.reset()
+        ctrl = self.controller
+        for i in range(r):
+            ctrl.set_enabled(i, bool(state.enabled[i]))
+            ctrl.set_max_reflected_inertia(i, state.max_reflected_inertia[i])
+            ctrl.set_activation_width_ratio(i, state.activation_width_ratio[i])
+        ctrl.schedule.finish()  # as it was, without fading there again
+        ctrl.set_transition(state.transition)
+        ctrl.set_null_space_compliance(bool(state.null_space_compliance))
+        self.targets = targets
+        t = float(state.t)
+        self.world.set_state(q, dq, t)
+        self.t = self.world.time
+        self._events = [e for e in self.scenario.events if e.t > t + 1e-9]
+        self.q_adm = q[self.platform_idx].copy()
+        self.v_adm = dq[self.platform_idx].copy()
+        self.observer.reset(q, dq)
+
     def warm_up(self) -> None:
         """Two steps, then :meth:`reset`: numba compiles (about 30 s on a fresh install) or loads from its
         cache everything a step uses before a realtime run, not in its first tick."""
@@ -232,13 +276,24 @@ class Engine:
         self.reset()
 
     # -------------------------------------------------------------------------------- commands
+    #: What a diverged engine still accepts (anything else waits for a reset).
+    AFTER_DIVERGENCE = (C.Reset, C.RestoreState, C.ClearWrench)
+
     def apply(self, cmd: C.Command) -> None:
         """Validate and apply a command; raises CommandError (and changes nothing) when invalid.
 
-        Values are validated where they are defined (the controller's parameter schema, the task's
-        reference checks); their errors come back as the command's rejection, with the same words.
+        First the command's own checks (:meth:`Command.validate <srwbc_viz.sim.commands.Command.validate>`:
+        types, NaN/inf, magnitudes, parameters by their schema), then those that need this simulation (the
+        task or link exists, the shape fits the task, the simulation has not diverged). Values are
+        validated where they are defined (the controller's parameter schema, the task's reference checks);
+        their errors come back as the command's rejection, with the same words.
         """
+        if not isinstance(cmd, C.Command):
+            raise C.CommandError(f"not a command: {cmd!r}")
         try:
+            cmd.validate()
+            if self.diverged and not isinstance(cmd, self.AFTER_DIVERGENCE):
+                raise C.CommandError(f"the simulation diverged ({self.diverged}); reset it first")
             self._apply(cmd)
         except C.CommandError:
             raise
@@ -249,6 +304,8 @@ class Engine:
         ctrl = self.controller
         if isinstance(cmd, C.Reset):
             self.reset()
+        elif isinstance(cmd, C.RestoreState):
+            self.restore(cmd)
         elif isinstance(cmd, C.SetTransition):
             ctrl.set_transition(cmd.mode)
         elif isinstance(cmd, C.SetNullSpaceCompliance):
@@ -285,20 +342,21 @@ class Engine:
             raise C.CommandError(f"{type(cmd).__name__} is not an engine command")
 
     def _wrench_command(self, cmd) -> None:
-        if not isinstance(cmd.id, str) or not cmd.id:
-            raise C.CommandError("a wrench needs a non-empty id")
+        """An ApplyWrench or SpringWrench whose own checks passed (:meth:`apply`)."""
         if cmd.link not in self.world.sites:
             raise C.CommandError(f"unknown link {cmd.link!r}; links: {', '.join(self.world.sites)}")
-        point = np.array(C.check_vector(cmd.point, 3, "point", bound=5.0))
+        if cmd.id not in self.wrenches and cmd.id not in self.springs and \
+                len(self.wrenches) + len(self.springs) >= C.MAX_WRENCHES:
+            raise C.CommandError(f"at most {C.MAX_WRENCHES} wrenches at once; clear one of "
+                                 f"{', '.join(self.wrench_ids())} first")
+        point = np.array(C.check_vector(cmd.point, 3, "point"))
         if isinstance(cmd, C.ApplyWrench):
-            force = C.check_vector(cmd.force, 3, "force", bound=C.MAX_FORCE)
-            torque = C.check_vector(cmd.torque, 3, "torque", bound=C.MAX_FORCE)
+            force = C.check_vector(cmd.force, 3, "force")
+            torque = C.check_vector(cmd.torque, 3, "torque")
             self.springs.pop(cmd.id, None)
             self.wrenches[cmd.id] = Wrench(cmd.link, tuple(point), force, torque)
         else:
-            target = np.array(C.check_vector(cmd.target, 3, "target", bound=100.0))
-            if not (0 <= cmd.stiffness <= 1e5 and 0 <= cmd.damping <= 1e4):
-                raise C.CommandError("spring stiffness must be in [0, 1e5] N/m and damping in [0, 1e4] N s/m")
+            target = np.array(C.check_vector(cmd.target, 3, "target"))
             self.wrenches.pop(cmd.id, None)
             self.springs[cmd.id] = _Spring(cmd.link, point, target, float(cmd.stiffness), float(cmd.damping))
 
@@ -335,7 +393,11 @@ class Engine:
             raise SrwbcError(f"simulation diverged ({self.diverged}); reset it first")
         t = self.t
         while self._events and self._events[0].t <= t + 1e-9:
-            self.apply(self._events.pop(0).command)
+            event = self._events.pop(0)
+            try:
+                self.apply(event.command)
+            except C.CommandError as exc:  # e.g. clearing a wrench a person already cleared
+                self.skipped_events.append(f"t = {event.t:g} s: {exc}")
         q, dq = self.world.state()
         if self.sensing == "observer":
             self.observer.update(q, dq, self._tau_applied)

@@ -12,7 +12,8 @@ import os
 import queue
 import time
 from collections import deque
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -28,7 +29,11 @@ from srwbc_viz.sim.telemetry import (
     pack,
 )
 
-__all__ = ["MAX_SYNC_MISALIGN", "Loop", "Stats", "TelemetryReady", "raise_priority", "warm_up_outside_fifo"]
+if TYPE_CHECKING:
+    from srwbc_viz.sim.engine import Engine
+
+__all__ = ["MAX_SYNC_MISALIGN", "Loop", "Runner", "Stats", "TelemetryReady", "make_engine", "raise_priority",
+           "warm_up_outside_fifo"]
 
 MAX_SYNC_MISALIGN = 0.05   # [s] behind wall time by more than this: re-sync and count a lag event
 SPIN_BEFORE = 1.0          # [s] at normal or nice priority: sleep until this close to the deadline, then
@@ -59,22 +64,131 @@ class Stats(NamedTuple):
     values: dict
 
 
-class Loop:
-    """The loop process's state: the engine, pacing, statistics, command handling, telemetry."""
+class Runner:
+    """The simulation as the loop runs it, without the clock: the engine of the running scenario, pause,
+    pending single steps, the speed target, the divergence message, and the dispatch of every command.
 
-    def __init__(self, scenario: str, sensing: str, speed: float, commands, replies):
-        from srwbc_viz.sim.engine import Engine
-        from srwbc_viz.sim.scenario import load_scenario
+    :meth:`handle` applies one command or raises CommandError having changed nothing; :meth:`advance`
+    makes one control step when the simulation runs (or a single step is pending). The loop process wraps
+    it with pacing and telemetry (:class:`Loop`); tests drive it directly.
 
-        self._Engine, self._load = Engine, load_scenario
-        self.commands, self.replies = commands, replies
-        self.sensing = sensing
-        self.speed = speed
-        self.engine = Engine(load_scenario(scenario), sensing=sensing)
+    Args:
+        make_engine: Builds the engine of a scenario (name or path); SrwbcError if there is none.
+        scenario: The scenario to start with. speed: Realtime factor target.
+    """
+
+    def __init__(self, make_engine: Callable[[str], Engine], scenario: str, speed: float = 1.0):
+        self.make_engine = make_engine
+        self.engine = make_engine(scenario)
         self.scenario_name = scenario
+        self.speed = speed
         self.paused = False
         self.pending_steps = 0
         self.message = ""
+        self.restarted = False  # simulated time jumped (reset, new scenario, restore): re-sync the clock
+        self.new_session = False  # a new scenario: new telemetry
+        self.quit = False
+
+    def handle(self, cmd: C.Command) -> None:
+        """Apply one command (GetStats is the loop's); CommandError if it is not allowed now."""
+        if not isinstance(cmd, C.Command):
+            raise C.CommandError(f"not a command: {cmd!r}")
+        cmd.validate()
+        engine = self.engine
+        if isinstance(cmd, C.Quit):
+            self.quit = True
+        elif isinstance(cmd, C.Pause):
+            self.paused = True
+        elif isinstance(cmd, C.Resume):
+            if engine.diverged:
+                raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+            self.paused = False
+        elif isinstance(cmd, C.SingleStep):
+            if engine.diverged:
+                raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+            self.paused = True
+            self.pending_steps = min(self.pending_steps + int(cmd.count), C.MAX_STEPS)
+        elif isinstance(cmd, C.SetSpeed):
+            self.speed = float(cmd.factor)
+        elif isinstance(cmd, C.LoadScenario):
+            try:
+                engine = self.make_engine(cmd.scenario)
+            except SrwbcError as exc:
+                raise C.CommandError(str(exc)) from None
+            self.engine = engine
+            self.scenario_name = cmd.scenario
+            self.message = ""
+            self.pending_steps = 0
+            self.restarted = self.new_session = True
+        elif isinstance(cmd, C.RestoreState):
+            engine.apply(cmd)
+            self.speed = float(cmd.speed)
+            self.paused = bool(cmd.paused)
+            self.pending_steps = 0
+            self.message = ""
+            self.restarted = True
+        elif cmd.loop_level:  # GetStats, ResetStats: answered by the Loop
+            pass
+        else:
+            engine.apply(cmd)
+            if isinstance(cmd, C.Reset):
+                self.message = ""
+                self.pending_steps = 0
+                self.restarted = True
+
+    @property
+    def stepping(self) -> bool:
+        """Whether :meth:`advance` would step now."""
+        return (not self.paused or self.pending_steps > 0) and not self.engine.diverged
+
+    def advance(self) -> bool:
+        """One control step if the simulation runs or a single step is pending; returns whether it stepped.
+        A divergence pauses the simulation with its reason (:attr:`message`)."""
+        if not self.stepping:
+            return False
+        engine = self.engine
+        engine.step()
+        if self.pending_steps > 0:
+            self.pending_steps -= 1
+        if engine.diverged:
+            self.message = f"paused: {engine.diverged}"
+            self.paused = True
+            self.pending_steps = 0
+        return True
+
+    @property
+    def status(self) -> int:
+        """STATUS_DIVERGED, STATUS_PAUSED or STATUS_RUNNING."""
+        if self.engine.diverged:
+            return STATUS_DIVERGED
+        return STATUS_PAUSED if self.paused else STATUS_RUNNING
+
+
+def make_engine(sensing: str) -> Callable[[str], Engine]:
+    """The loop's engine factory: a scenario's Engine with the given sensing."""
+    from srwbc_viz.sim.engine import Engine
+    from srwbc_viz.sim.scenario import load_scenario
+
+    return lambda scenario: Engine(load_scenario(scenario), sensing=sensing)
+
+
+class Loop:
+    """The loop process's state: the :class:`Runner`, pacing, statistics, command intake, telemetry.
+
+    Args:
+        runner: The simulation to run. commands, replies: The queues to the parent.
+        restore: A published state to start from (a restarted process), or None.
+    """
+
+    def __init__(self, runner: Runner, commands, replies, restore: C.RestoreState | None = None):
+        self.runner = runner
+        self.commands, self.replies = commands, replies
+        self.restore_error = ""
+        if restore is not None:
+            try:
+                runner.handle(restore)
+            except C.CommandError as exc:  # start the scenario afresh, and say why
+                self.restore_error = str(exc)
         self.telemetry: Telemetry | None = None
         self._new_telemetry()
         self.ticks = 0
@@ -84,11 +198,16 @@ class Loop:
         self._window_stats = (0.0, 0.0)
         self._window_due = 0.0
         self.rtf_window: deque[tuple[float, float]] = deque(maxlen=200)
-        self.quit = False
-        self.restarted = False
         self.priority = "normal"
-        warm_up_outside_fifo(self.engine)
         self.reset_stats()
+
+    @property
+    def engine(self) -> Engine:
+        return self.runner.engine
+
+    @property
+    def speed(self) -> float:
+        return self.runner.speed
 
     def reset_stats(self) -> None:
         """Whole-run statistics (for the benchmark): tick-time histogram, lag events, time."""
@@ -115,60 +234,36 @@ class Loop:
         self.layout = TelemetryLayout.of(engine)
         self.telemetry = Telemetry(self.layout, create=True)
         ctrl = engine.controller
-        info = SessionInfo(self.scenario_name, str(engine.scenario.robot.source), tuple(t.spec for t in ctrl.tasks),
-                           tuple(int(o) for o in ctrl.offsets), tuple(engine.robot.joint_names), engine.anchors)
+        info = SessionInfo(self.runner.scenario_name, str(engine.scenario.robot.source),
+                           tuple(t.spec for t in ctrl.tasks), tuple(int(o) for o in ctrl.offsets),
+                           tuple(engine.robot.joint_names), engine.anchors, session=self.telemetry.name)
         self.replies.put(TelemetryReady(self.telemetry.name, self.layout, info))
         if old is not None:
             old.close(unlink=True)
 
     def handle(self, request: C.Request) -> None:
-        """Apply one request and answer it with an Ack of the same id (GetStats: with Stats)."""
+        """Apply one request and answer it with an Ack of the same id (GetStats: with Stats).
+
+        A request made for another session than the running one (the scenario was switched, or this
+        process restarted, since it was sent) is rejected unless its command is loop-level.
+        """
         if not isinstance(request, C.Request):
             return
         cmd = request.command
         try:
-            if isinstance(cmd, C.Quit):
-                self.quit = True
-            elif isinstance(cmd, C.GetStats):
+            if request.session is not None and request.session != self.telemetry.name and not (
+                    isinstance(cmd, C.Command) and cmd.loop_level):
+                raise C.CommandError(f"{type(cmd).__name__} was sent for a scenario run that has ended (now "
+                                     f"running: {self.runner.scenario_name}); nothing was applied")
+            if isinstance(cmd, C.GetStats):
                 self.replies.put(Stats(request.id, self.stats()))
                 return
-            elif isinstance(cmd, C.ResetStats):
+            self.runner.handle(cmd)
+            if isinstance(cmd, C.ResetStats):
                 self.reset_stats()
-            elif isinstance(cmd, C.Pause):
-                self.paused = True
-            elif isinstance(cmd, C.Resume):
-                if self.engine.diverged:
-                    raise C.CommandError("the simulation diverged; reset it first")
-                self.paused = False
-            elif isinstance(cmd, C.SingleStep):
-                if not (isinstance(cmd.count, int) and 1 <= cmd.count <= 10000):
-                    raise C.CommandError(f"step count must be an integer in 1..10000, got {cmd.count!r}")
-                self.paused = True
-                self.pending_steps += cmd.count
-            elif isinstance(cmd, C.SetSpeed):
-                f = float(cmd.factor)
-                if not C.SPEED_RANGE[0] <= f <= C.SPEED_RANGE[1]:
-                    lo, hi = C.SPEED_RANGE
-                    raise C.CommandError(f"speed must be in [{lo}, {hi}], got {cmd.factor!r}")
-                self.speed = f
-            elif isinstance(cmd, C.LoadScenario):
-                try:
-                    scenario = self._load(cmd.scenario)
-                    engine = self._Engine(scenario, sensing=self.sensing)
-                except SrwbcError as exc:
-                    raise C.CommandError(str(exc)) from None
-                self.engine = engine
-                self.scenario_name = cmd.scenario
-                self.message = ""
-                self.restarted = True
+            if self.runner.new_session:
+                self.runner.new_session = False
                 self._new_telemetry()
-            elif isinstance(cmd, C.Command):
-                self.engine.apply(cmd)
-                if isinstance(cmd, C.Reset):
-                    self.message = ""
-                    self.restarted = True
-            else:
-                raise C.CommandError(f"not a command: {cmd!r}")
             self.replies.put(C.Ack(request.id, True))
         except C.CommandError as exc:
             self.replies.put(C.Ack(request.id, False, str(exc)))
@@ -188,17 +283,21 @@ class Loop:
         timing = {"tick_us": self.tick_times[-1] if self.tick_times else 0.0, "median": self._window_stats[0],
                   "p99": self._window_stats[1], "rtf": rtf, "lag_events": self.lag_events,
                   "late_ticks": self.late_ticks, "ticks": self.ticks}
-        pack(self.telemetry.begin(), self.engine.snapshot(), status, self.speed, timing, self.message)
+        pack(self.telemetry.begin(), self.engine.snapshot(), status, self.speed, timing, self.runner.message)
         self.telemetry.commit()
 
+    @property
+    def quit(self) -> bool:
+        return self.runner.quit
+
     def run(self) -> None:
-        dt = self.engine.dt
+        runner = self.runner
         spin = SPIN_BEFORE_FIFO if self.priority.startswith("SCHED_FIFO") else SPIN_BEFORE
         wall0 = time.perf_counter()
         sim0 = self.engine.t
         next_publish = 0.0       # in simulated time while running
         next_publish_wall = 0.0  # in wall time while paused
-        while not self.quit:
+        while not runner.quit:
             # commands, never blocking
             while True:
                 try:
@@ -206,49 +305,42 @@ class Loop:
                 except queue.Empty:
                     break
             engine = self.engine
-            if self.restarted:  # reset or new scenario: simulated time jumped back to 0
-                self.restarted = False
+            if runner.restarted:  # reset, restore or new scenario: simulated time jumped
+                runner.restarted = False
                 wall0, sim0 = time.perf_counter(), engine.t
                 next_publish = engine.t
                 self.rtf_window.clear()
-            stepping = (not self.paused or self.pending_steps > 0) and not engine.diverged
-            if not stepping:
-                status = STATUS_DIVERGED if engine.diverged else STATUS_PAUSED
+            if not runner.stepping:
                 now = time.perf_counter()
                 if now >= next_publish_wall:
-                    self.publish(status)
+                    self.publish(runner.status)
                     next_publish_wall = now + TELEMETRY_PERIOD
                 time.sleep(0.002)
                 wall0, sim0 = time.perf_counter(), engine.t
                 next_publish = engine.t
                 continue
             t_start = time.perf_counter()
-            engine.step()
+            runner.advance()
             self.ticks += 1
-            if self.pending_steps > 0:
-                self.pending_steps -= 1
-            if engine.diverged:
-                self.message = f"paused: {engine.diverged}"
-                self.paused = True
-            if engine.t >= next_publish or engine.diverged or (self.pending_steps == 0 and self.paused):
+            if engine.t >= next_publish or engine.diverged or (runner.pending_steps == 0 and runner.paused):
                 # single steps of a paused simulation are published as paused (it does not run on)
-                self.publish(STATUS_DIVERGED if engine.diverged else STATUS_PAUSED if self.paused else STATUS_RUNNING)
+                self.publish(runner.status)
                 next_publish = engine.t + TELEMETRY_PERIOD
             t_end = time.perf_counter()
             tick_us = (t_end - t_start) * 1e6
             self.tick_times.append(tick_us)
             self.hist[min(int(tick_us / HIST_BIN_US), HIST_BINS - 1)] += 1
             self.rtf_window.append((t_end, engine.t))
-            if self.paused:
+            if runner.paused:
                 continue
             # pacing: simulated time follows wall time × speed
-            target = wall0 + (engine.t - sim0) / self.speed
+            target = wall0 + (engine.t - sim0) / runner.speed
             lag = t_end - target
             if lag > MAX_SYNC_MISALIGN:
                 self.lag_events += 1
                 wall0, sim0 = t_end, engine.t
                 continue
-            if lag > dt:
+            if lag > self.engine.dt:
                 self.late_ticks += 1
             remaining = target - time.perf_counter()
             if remaining > spin:

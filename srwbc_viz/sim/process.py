@@ -12,10 +12,12 @@ Messages, all typed: parent → loop :class:`~srwbc_viz.sim.commands.Request`; l
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import itertools
 import multiprocessing as mp
 import queue
+import signal
 import time
 import traceback
 from collections import deque
@@ -26,16 +28,20 @@ import numpy as np
 
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.sim import commands as C
-from srwbc_viz.sim.loop import Loop, Stats, TelemetryReady, raise_priority
+from srwbc_viz.sim.loop import Loop, Runner, Stats, TelemetryReady, make_engine, raise_priority, warm_up_outside_fifo
 from srwbc_viz.sim.telemetry import SessionInfo, Telemetry
 
-__all__ = ["Crashed", "SimProcess", "Started"]
+__all__ = ["Crashed", "RestoreFailed", "SimProcess", "StandingBy", "Start", "Started", "exit_reason"]
 
 
 class Started(NamedTuple):
-    """Loop → parent: the process is up, with the scheduling priority it obtained."""
+    """Loop → parent: the loop runs, with the scheduling priority it obtained."""
 
     priority: str
+
+
+class StandingBy(NamedTuple):
+    """Loop → parent: a standby process is ready (imported, compiled, warmed up) to take over."""
 
 
 class Crashed(NamedTuple):
@@ -45,12 +51,75 @@ class Crashed(NamedTuple):
     traceback: str
 
 
-def _loop_main(scenario: str, sensing: str, speed: float, commands, replies) -> None:
+class RestoreFailed(NamedTuple):
+    """Loop → parent: the state to restore was refused (the scenario started afresh), and why."""
+
+    reason: str
+
+
+class Start(NamedTuple):
+    """Parent → standby process: run ``scenario``, from ``restore`` if given (else its initial state)."""
+
+    scenario: str
+    restore: C.RestoreState | None = None
+    speed: float = 1.0
+
+
+#: What a signal that ended the loop process usually means.
+SIGNAL_CAUSES = {"SIGKILL": "kill -9 or out of memory", "SIGSEGV": "segmentation fault", "SIGBUS": "bus error",
+                 "SIGABRT": "aborted", "SIGFPE": "floating-point exception", "SIGILL": "illegal instruction",
+                 "SIGTERM": "terminated"}
+
+
+def exit_reason(exitcode: int | None, crash: str | None = None) -> str:
+    """In words, why a process ended with ``exitcode`` (negative: the signal), e.g. "SIGKILL (kill -9 or
+    out of memory)" or "exit code 1 (ValueError: ...)"."""
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        cause = SIGNAL_CAUSES.get(name)
+        return f"{name} ({cause})" if cause else name
+    return f"exit code {exitcode}" + (f" ({crash})" if crash else "")
+
+
+def set_process_name(name: str) -> None:
+    """Name the process as ``ps``/``top`` show it (Linux; elsewhere nothing happens)."""
+    try:
+        libc = ctypes.CDLL(None)
+        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
+
+
+def _loop_main(scenario: str, sensing: str, speed: float, commands, replies, standby: bool = False) -> None:
+    """The loop process. Imports, builds and warms up the engine at normal priority; a ``standby``
+    process then waits for a :class:`Start` (or a Quit request), the others start at once."""
     loop = None
     try:
+        set_process_name("srwbc-spare" if standby else "srwbc-loop")
+        runner = Runner(make_engine(sensing), scenario, speed)
+        warm_up_outside_fifo(runner.engine)
+        restore = None
+        if standby:
+            replies.put(StandingBy())
+            start = commands.get()
+            if not isinstance(start, Start):  # a Quit request: the standby was not needed
+                return
+            set_process_name("srwbc-loop")
+            if start.scenario != runner.scenario_name:
+                runner = Runner(runner.make_engine, start.scenario, start.speed)
+                warm_up_outside_fifo(runner.engine)
+            runner.speed = start.speed
+            restore = start.restore
         priority = raise_priority()
         replies.put(Started(priority))
-        loop = Loop(scenario, sensing, speed, commands, replies)
+        loop = Loop(runner, commands, replies, restore)
+        if loop.restore_error:
+            replies.put(RestoreFailed(loop.restore_error))
         loop.priority = priority
         gc.collect()
         gc.freeze()  # long-lived objects leave the collector: young-generation passes stay short
@@ -73,26 +142,39 @@ class SimProcess:
         scenario: Scenario name or path.
         sensing: "ideal" or "observer".
         speed: Initial realtime factor target.
-        start_timeout: Seconds to wait for the loop to come up.
+        start_timeout: Seconds to wait for the loop to come up (``wait``).
+        standby: Start a standby process: it gets ready (imports, compiles, warms up ``scenario``) and
+            waits for :meth:`activate`.
+        wait: Return only once the loop publishes telemetry (not with ``standby``).
     """
 
     def __init__(self, scenario: str = "free", sensing: str = "ideal", speed: float = 1.0,
-                 start_timeout: float = 120.0):
+                 start_timeout: float = 120.0, standby: bool = False, wait: bool = True):
         ctx = mp.get_context("spawn")
         self.commands = ctx.Queue()
         self.replies = ctx.Queue()
-        self.process = ctx.Process(target=_loop_main, args=(scenario, sensing, speed, self.commands, self.replies),
-                                   name="srwbc-sim-loop", daemon=True)
+        self.process = ctx.Process(target=_loop_main,
+                                   args=(scenario, sensing, speed, self.commands, self.replies, standby),
+                                   name="srwbc-sim-spare" if standby else "srwbc-sim-loop", daemon=True)
+        self.scenario = scenario
         self.telemetry: Telemetry | None = None
         self.info: SessionInfo | None = None
         self.acks: deque[C.Ack] = deque(maxlen=100)
         self.crash: str | None = None
+        self.restore_error: str | None = None
         self.priority = "unknown"
+        self.standing_by = False  # (standby) ready to be activated
+        self.activated = not standby
         self._ids = itertools.count(1)
         self._answers: dict[int, C.Ack | Stats] = {}
         self._generation = 0
         self.process.start()
-        deadline = time.time() + start_timeout
+        if wait and not standby:
+            self.wait_ready(start_timeout)
+
+    def wait_ready(self, timeout: float = 120.0) -> None:
+        """Block until the loop publishes telemetry; SrwbcError if it dies or takes longer."""
+        deadline = time.time() + timeout
         while self.telemetry is None:
             self.poll(timeout=0.2)
             if self.crash:
@@ -103,9 +185,23 @@ class SimProcess:
                 self.close()
                 raise SrwbcError("simulation process did not start in time")
 
+    def activate(self, scenario: str, restore: C.RestoreState | None = None, speed: float = 1.0) -> None:
+        """Let a standby process run ``scenario`` (from ``restore``); it publishes telemetry once it runs
+        (at once if it stands by already, else once it is ready)."""
+        if self.activated:
+            raise SrwbcError("this simulation process runs already")
+        self.activated = True
+        self.scenario = scenario
+        self.commands.put(Start(scenario, restore, speed))
+
     def poll(self, timeout: float = 0.0) -> list[C.Ack]:
-        """Read the loop's messages (acks, statistics, telemetry changes, crash reports); returns the acks."""
+        """Read the loop's messages (acks, statistics, telemetry changes, crash reports); returns the acks.
+
+        Nothing is read from a process a signal ended: it may have died halfway through writing a message,
+        and reading that one would wait forever (this end of the pipe keeps it open)."""
         acks = []
+        if self.process.exitcode is not None and self.process.exitcode < 0:
+            return acks
         while True:
             try:
                 msg = self.replies.get(timeout=timeout) if timeout else self.replies.get_nowait()
@@ -128,15 +224,27 @@ class SimProcess:
                 self.crash = msg.reason
             elif isinstance(msg, Started):
                 self.priority = msg.priority
+            elif isinstance(msg, StandingBy):
+                self.standing_by = True
+            elif isinstance(msg, RestoreFailed):
+                self.restore_error = msg.reason
         if len(self._answers) > 1000:  # answers nobody waited for
             for key in sorted(self._answers)[:-100]:
                 del self._answers[key]
         return acks
 
-    def send(self, cmd: C.Command) -> int:
-        """Send a command; returns its request id (its Ack will carry it)."""
+    def send(self, cmd: C.Command, session: str | None = None) -> int:
+        """Send a command; returns its request id (its Ack will carry it).
+
+        The command's own checks run here first (:meth:`Command.validate
+        <srwbc_viz.sim.commands.Command.validate>`): an invalid one raises CommandError and is not sent.
+        ``session``: the session it is meant for (:attr:`SessionInfo.session`), or None (whichever runs).
+        """
+        if not isinstance(cmd, C.Command):
+            raise C.CommandError(f"not a command: {cmd!r}")
+        cmd.validate()
         request_id = next(self._ids)
-        self.commands.put(C.Request(request_id, cmd))
+        self.commands.put(C.Request(request_id, cmd, session))
         return request_id
 
     def _wait(self, request_id: int, timeout: float, what: str):
@@ -149,9 +257,14 @@ class SimProcess:
                 raise SrwbcError(self.death_message())
         raise SrwbcError(f"no answer to {what} within {timeout} s")
 
-    def request(self, cmd: C.Command, timeout: float = 10.0) -> C.Ack:
-        """Send a command and wait for its acknowledgement (``ack.ok``, ``ack.reason``)."""
-        return self._wait(self.send(cmd), timeout, repr(cmd))
+    def request(self, cmd: C.Command, timeout: float = 10.0, session: str | None = None) -> C.Ack:
+        """Send a command and wait for its acknowledgement (``ack.ok``, ``ack.reason``). A command that
+        fails its own checks is not sent: its Ack (request id -1) says why."""
+        try:
+            request_id = self.send(cmd, session)
+        except C.CommandError as exc:
+            return C.Ack(-1, False, str(exc))
+        return self._wait(request_id, timeout, repr(cmd))
 
     def stats(self, timeout: float = 10.0) -> dict:
         """Whole-run loop statistics since the last ResetStats."""
@@ -161,25 +274,34 @@ class SimProcess:
     def alive(self) -> bool:
         return self.process.is_alive()
 
-    def death_message(self) -> str:
+    @property
+    def exit_reason(self) -> str:
+        """Why the process ended, in words (see :func:`exit_reason`)."""
         self.poll()
-        return (f"simulation process died (exit code {self.process.exitcode})"
-                + (f": {self.crash}" if self.crash else ""))
+        return exit_reason(self.process.exitcode, self.crash)
+
+    def death_message(self) -> str:
+        return f"simulation process died: {self.exit_reason}"
 
     def latest(self) -> np.ndarray | None:
         self.poll()
         return self.telemetry.latest() if self.telemetry is not None else None
 
-    def close(self) -> None:
+    def close(self, timeout: float = 5.0) -> None:
+        """End the process (Quit, then SIGTERM), unmap the telemetry (unlinking what a dead loop left)
+        and let go of the queues."""
         if self.process.is_alive():
-            self.send(C.Quit())
-            self.process.join(timeout=5)
+            self.commands.put(C.Request(0, C.Quit()))
+            self.process.join(timeout=timeout)
             if self.process.is_alive():
                 self.process.terminate()
                 self.process.join(timeout=5)
         if self.telemetry is not None:  # the loop unlinks its block when it ends normally
             self.telemetry.close(unlink=self.process.exitcode not in (0, None))
             self.telemetry = None
+        for q in (self.commands, self.replies):  # a dead reader must not hold up this process's exit
+            q.cancel_join_thread()
+            q.close()
 
     def __enter__(self) -> SimProcess:
         return self

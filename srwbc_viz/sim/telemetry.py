@@ -16,12 +16,12 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from srwbc_viz.control import TaskSpec
+from srwbc_viz.sim.commands import MAX_WRENCHES
 
 __all__ = ["MAX_WRENCHES", "RING_SLOTS", "STATUS_DIVERGED", "STATUS_PAUSED", "STATUS_RUNNING", "TRANSITION_CODES",
-           "SessionInfo", "Telemetry", "TelemetryLayout", "pack"]
+           "SessionInfo", "Telemetry", "TelemetryLayout", "pack", "restore_state"]
 
 RING_SLOTS = 1024          # frames of history (≈ 10 s at 100 Hz)
-MAX_WRENCHES = 8
 STATUS_RUNNING, STATUS_PAUSED, STATUS_DIVERGED = 0, 1, 2
 TRANSITION_CODES = {"smooth": 0, "hard": 1, "dls": 2}
 
@@ -36,6 +36,8 @@ class SessionInfo:
         tasks: The hierarchy's specs (a reader asks their kinds for units, ranges and pose conversions).
         offsets: (r + 1,) level offsets. joints: Joint names (Pinocchio order).
         anchors: Names of the points tasks are drawn at (the frames' order in ``anchor_pos``).
+        session: Names this session (scenario run) uniquely, also across restarts of the loop process:
+            the name of its telemetry block. A command sent for it is refused by any other session.
         generation: Counts the sessions seen by one reader.
     """
 
@@ -45,6 +47,7 @@ class SessionInfo:
     offsets: tuple[int, ...]
     joints: tuple[str, ...]
     anchors: tuple[str, ...]
+    session: str = ""
     generation: int = 0
 
     @property
@@ -216,3 +219,42 @@ class Telemetry:
                 self.shm.unlink()
             except FileNotFoundError:
                 pass
+
+
+def _nested(value) -> tuple:
+    """A (nested) tuple of floats of an array (commands cross processes as plain data)."""
+    arr = np.asarray(value, dtype=float)
+    return tuple(_nested(row) for row in arr) if arr.ndim > 1 else tuple(float(x) for x in arr)
+
+
+def restore_state(frame: np.ndarray, info: SessionInfo):
+    """The command that puts a new loop process into the state ``frame`` published (:class:`RestoreState
+    <srwbc_viz.sim.commands.RestoreState>`): time, joint state, each task's settings, the modes, speed and
+    pause, and the targets of the tasks held at one — read back through their anchor's target pose
+    (``Task.reference_from_pose``); a task without an anchor (a posture) cannot show its target in a frame,
+    so it goes back to the scenario's reference. CommandError if the frame had diverged."""
+    from srwbc_viz.control import Task
+    from srwbc_viz.sim import commands as C
+
+    status = int(frame["status"])
+    if status == STATUS_DIVERGED:
+        raise C.CommandError(f"its last state had diverged ({frame['message'].decode()})")
+    targets = []
+    for i, spec in enumerate(info.tasks):
+        if not frame["target_override"][i]:
+            continue
+        task = Task.from_spec(spec)
+        if task.anchor is None or task.anchor not in info.anchors:
+            continue
+        k = info.anchors.index(task.anchor)
+        reference = task.reference_from_pose(frame["target_pos"][k], frame["target_rot"][k])
+        if reference is not None:
+            targets.append((spec.name, _nested(reference)))
+    codes = {code: name for name, code in TRANSITION_CODES.items()}
+    return C.RestoreState(
+        t=float(frame["t"]), q=tuple(map(float, frame["q"])), dq=tuple(map(float, frame["dq"])),
+        enabled=tuple(bool(x) for x in frame["enabled"]),
+        max_reflected_inertia=tuple(map(float, frame["max_refl_setting"])),
+        activation_width_ratio=tuple(map(float, frame["width_ratio"])),
+        transition=codes.get(int(frame["transition"]), "smooth"), null_space_compliance=bool(frame["nsc"]),
+        targets=tuple(targets), speed=float(frame["speed"]), paused=status == STATUS_PAUSED)

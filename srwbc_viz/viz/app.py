@@ -1,7 +1,8 @@
 """The browser GUI: a viser server showing the realtime simulation and sending it commands.
 
-The GUI process never computes the simulation: the loop runs in its own process
-(:class:`~srwbc_viz.sim.process.SimProcess`); here we read its telemetry and send commands. The page
+The GUI process never computes the simulation: the loop runs in its own process, supervised
+(:class:`~srwbc_viz.sim.supervisor.Supervisor`: restarted in the state it last published when it dies);
+here we read its telemetry and send commands. The page
 is made of small parts over the same server and telemetry frame: the 3D scene (:mod:`.scene`), the
 panels (:mod:`.panels`), the gizmos (:mod:`.gizmos`) and the plots (:mod:`.plots`). Their callbacks only
 send commands; :meth:`App.update` (≥ 30 Hz) reads the newest frame and sets poses and widget values
@@ -37,8 +38,8 @@ from srwbc_viz.config import load_robot
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.model import RobotModel
 from srwbc_viz.sim import commands as C
-from srwbc_viz.sim.process import SimProcess
 from srwbc_viz.sim.scenario import list_scenarios
+from srwbc_viz.sim.supervisor import Supervisor
 from srwbc_viz.viz.faults import FaultLog
 from srwbc_viz.viz.gizmos import PUSH_STIFFNESS, Gizmos
 from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels
@@ -76,14 +77,14 @@ class App:
         sensing: "ideal" or "observer".
 
     Attributes:
-        server, sim: The viser server and the loop process.
+        server, sim: The viser server and the (supervised) loop process.
         controls, tasks, push, plots: The panels. scene, gizmos: The 3D scene and the gizmos of the session.
         faults: What failed in updates and callbacks (counted, logged once, shown in the status line).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, scenario: str = "free", sensing: str = "ideal"):
         check_port_free(host, port)
-        self.sim = SimProcess(scenario, sensing=sensing)
+        self.sim = Supervisor(scenario, sensing=sensing)
         try:
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         except BaseException:
@@ -101,6 +102,7 @@ class App:
         self._loop = self.server.get_event_loop()
         self._loop_thread = self._run_on_loop(threading.get_ident)
         self._generation = -1
+        self._session: str | None = None
         self._robot_source = None
         self._anchors: tuple[str, ...] | None = None
         self.scene: RobotScene | None = None
@@ -150,7 +152,7 @@ class App:
         self.tab_tasks = tabs.add_tab("Tasks")
         self.tab_push = tabs.add_tab("Push")
         self.tab_plots = tabs.add_tab("Plots")
-        self.guard = EditGuard(self._send, self.faults)
+        self.guard = EditGuard(self._send, self.faults, self.reject)
         self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(list_scenarios()),
                                      self._scenario_name())
         self.push = PushPanel(server, self.tab_push, self.guard)
@@ -170,13 +172,24 @@ class App:
         name = str(self.sim.info.scenario)
         return name if name in list_scenarios() else list_scenarios()[0]
 
-    def _send(self, cmd: C.Command) -> int:
-        return self.sim.send(cmd)
+    def _send(self, cmd: C.Command) -> int | None:
+        """Send a command of the page (for the session it was built for); a rejected one is shown."""
+        try:
+            return self.sim.send(cmd, session=self._session)
+        except C.CommandError as exc:
+            self.reject(str(exc))
+            return None
+
+    def reject(self, reason: str) -> None:
+        """Show on the page why a command was not applied."""
+        self._message = f"rejected: {reason}"
+        self._last["panel"] = 0.0  # show it at the next update
 
     def _rebuild(self) -> None:
         """(Re)create the scene, gizmos and task panels for the running session."""
         info = self.sim.info
         self._generation = info.generation
+        self._session = info.session
         if self.scene is None or info.robot != self._robot_source or info.anchors != self._anchors:
             if self.scene is not None:
                 self.scene.remove()
@@ -208,14 +221,14 @@ class App:
         that fails is recorded and the others still run.
         """
         run = self.faults.run
-        acks = run("messages", self.sim.poll) or []
+        acks = run("supervision", self.sim.poll) or []
         for ack in acks:
             if not ack.ok:
-                self._message = f"rejected: {ack.reason}"
-        if not self.sim.alive:
-            run("status", self._show_death)
+                self.reject(ack.reason)
+        if self.sim.telemetry is None:  # the loop process died: restarting, or stopped
+            run("status", self._show_outage)
             return
-        if self.sim.info.generation != self._generation:
+        if self.sim.info.session != self._session:
             with self.server.atomic():
                 run("rebuild", self._rebuild)
         got = run("telemetry", self.sim.telemetry.since, self._since)
@@ -240,15 +253,20 @@ class App:
                 run("plots", self.plots.show)
 
     def _notices(self) -> str:
-        """The messages under the controls: the last rejection, the last GUI failure."""
-        return "  \n".join(text for text in (self._message, self.faults.summary()) if text)
+        """The messages under the controls: the last restart, the last rejection, the last GUI failure."""
+        return "  \n".join(text for text in (self.sim.notice, self._message, self.faults.summary()) if text)
 
     def _status_extra(self) -> str:
         """The end of the status line: what went wrong so far, if anything."""
-        return f" · GUI errors {self.faults.count}" if self.faults.count else ""
+        extra = f" · restarts {self.sim.restarts}" if self.sim.restarts else ""
+        return extra + (f" · GUI errors {self.faults.count}" if self.faults.count else "")
 
-    def _show_death(self) -> None:
-        self.controls.status.content = f"**{self.sim.death_message()}** — restart the app"
+    def _show_outage(self) -> None:
+        """No loop process runs: say why, and (when the supervisor gave up) offer a Reset."""
+        now = time.time()
+        if now - self._last["panel"] >= 1.0 / PANEL_HZ:
+            self._last["panel"] = now
+            self.controls.show_outage(self.sim.state, self.sim.notice, self._notices())
 
     # ------------------------------------------------------------------------------ running
     async def _update_forever(self) -> None:

@@ -19,7 +19,7 @@ from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import STATUS_DIVERGED, STATUS_PAUSED, TRANSITION_CODES, SessionInfo
 from srwbc_viz.viz.faults import FaultLog
 
-__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels"]
+__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels", "out_of_range"]
 
 EDIT_HOLD = 1.0         # [s] a widget a person just edited is not overwritten by the engine's value
 FORCE_RANGE = 200.0     # [N] wrench sliders
@@ -28,6 +28,25 @@ TRANSITIONS = tuple(TRANSITION_CODES)
 GIZMO_MODES = ("push: drag to apply a spring force", "move targets", "off")
 
 Send = Callable[[C.Command], object]
+
+
+def out_of_range(handle, value) -> str | None:
+    """Why ``value`` is not one a numeric widget (slider, number field) can hold: not a finite number, or
+    outside the widget's [min, max]; None if it is fine (or the widget is not numeric). The page's own
+    fields let a person type anything (``nan``, ``1e300``); the server gets it as typed."""
+    low, high = getattr(handle, "min", None), getattr(handle, "max", None)
+    if low is None or high is None or isinstance(value, bool | str):
+        return None
+    label = getattr(handle, "label", "value")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return f"{label}: expected a number, got {value!r}"
+    if not math.isfinite(x):
+        return f"{label}: {x!r} is not a finite number; nothing was changed"
+    if not low <= x <= high:
+        return f"{label}: {x:g} is outside the field's range [{low:g}, {high:g}]; nothing was changed"
+    return None
 
 
 class EditGuard:
@@ -40,9 +59,10 @@ class EditGuard:
     flicker back).
     """
 
-    def __init__(self, send: Send, faults: FaultLog):
+    def __init__(self, send: Send, faults: FaultLog, reject: Callable[[str], None]):
         self.send = send
         self.faults = faults
+        self.reject = reject
         self._edited: dict[int, float] = {}  # id(widget) -> when a person last edited it
 
     def listen(self, register: Callable, fn: Callable[[object], None], part: str = "callback") -> None:
@@ -59,8 +79,19 @@ class EditGuard:
         def callback(event) -> None:
             if event.client is None:
                 return
+            problem = out_of_range(handle, handle.value)
+            if problem is not None:  # refused at the edge: the next sync shows the engine's value again
+                self._edited.pop(id(handle), None)
+                self.reject(problem)
+                return
             self._edited[id(handle)] = time.monotonic()
-            self.send(make_command(handle.value))
+            try:
+                cmd = make_command(handle.value)
+            except C.CommandError as exc:
+                self._edited.pop(id(handle), None)
+                self.reject(str(exc))
+                return
+            self.send(cmd)
 
         self.listen(handle.on_update, callback, "widget")
 
@@ -107,6 +138,17 @@ class ControlPanel:
         guard.on_edit(self.transition, lambda v: C.SetTransition(v))
         guard.on_edit(self.nsc, lambda v: C.SetNullSpaceCompliance(bool(v)))
 
+    def show_outage(self, state: str, notice: str, message: str) -> None:
+        """No simulation runs (``state`` "restarting" or "stopped"): the status line and the alert say
+        why; when stopped, the alert's button starts the scenario again."""
+        clients = len(self.server.get_clients())
+        self.status.content = f"**{state}** · {notice} · clients {clients}"
+        self.alert.content = f"⚠️ **The simulation process died** — {notice}"
+        self.alert.visible = True
+        self.alert_reset.visible = state == "stopped"
+        self.alert_reset.label = "Reset: start the scenario again"
+        self.messages.content = message
+
     @property
     def mode(self) -> str:
         """"push", "targets" or "off"."""
@@ -126,6 +168,7 @@ class ControlPanel:
         self.alert.content = f"⚠️ **The simulation paused itself** — {paused_by}" if paused_by else ""
         self.alert.visible = bool(paused_by)
         self.alert_reset.visible = status == STATUS_DIVERGED
+        self.alert_reset.label = "Reset after divergence"
         self.messages.content = message
         self.guard.sync(self.transition, TRANSITIONS[int(frame["transition"])])
         self.guard.sync(self.nsc, bool(frame["nsc"]))
@@ -213,6 +256,7 @@ class PushPanel:
     def __init__(self, server: viser.ViserServer, tab, guard: EditGuard):
         gui = server.gui
         self.send = guard.send
+        self.reject = guard.reject
         self._wrench: dict[str, np.ndarray] = {}  # per interaction point: the slider values set there
         with tab:
             gui.add_markdown("Drag a gizmo (Gizmos: push) to pull a point with a spring; "
@@ -267,6 +311,12 @@ class PushPanel:
         if event.client is None:  # set by the app (clear, point switch), not by a person
             return
         link = self.point.value
+        problem = out_of_range(event.target, event.target.value)
+        if problem is not None:  # refused at the edge: back to the value the engine has
+            k = self.sliders.index(event.target)
+            event.target.value = float(self._wrench.get(link, np.zeros(6))[k])
+            self.reject(problem)
+            return
         values = np.array([s.value for s in self.sliders], dtype=float)
         self._wrench[link] = values
         if np.all(values == 0.0):

@@ -237,6 +237,8 @@ class Task:
                 raise InvalidParameter(key, f"expected {dim} numbers or a {dim}x{dim} matrix, got shape {arr.shape}")
             if not np.allclose(arr, arr.T) or np.linalg.eigvalsh(arr).min() < -1e-12:
                 raise InvalidParameter(key, "a matrix gain must be symmetric positive semi-definite")
+            for v in np.diag(arr):  # the diagonal by the schema (PSD: it bounds the whole matrix)
+                param.validate(float(v))
             if np.count_nonzero(arr - np.diag(np.diag(arr))) == 0:
                 return tuple(float(v) for v in np.diag(arr))
             return rows
