@@ -1,4 +1,4 @@
-"""Command line: ``srwbc-viz serve | run | bench``."""
+"""Command line: ``srwbc-viz serve | run | compare | sweep | bench | soak``."""
 
 from __future__ import annotations
 
@@ -121,6 +121,12 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _soak(args: argparse.Namespace) -> int:
+    from srwbc_viz.soak import main_soak
+
+    return main_soak(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -161,6 +167,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--headless-seconds", type=float, default=5.0,
                    help="simulated seconds of the headless speed run (default 5; 0: skip)")
     b.set_defaults(func=_bench)
+    k = sub.add_parser("soak", help="the app under load: websocket clients join, leave and act; what held up")
+    k.add_argument("--clients", type=int, default=20, help="clients at once (default 20)")
+    k.add_argument("--minutes", type=float, default=10.0, help="duration (default 10)")
+    k.add_argument("--warmup", type=float, default=None, help="seconds before the memory baseline (default: "
+                   "20 %% of the run, at most 60)")
+    k.add_argument("--seed", type=int, default=1, help="of the clients' random choices (default 1)")
+    k.add_argument("--json", action="store_true", help="print one JSON object")
+    k.set_defaults(func=_soak)
     return parser
 
 

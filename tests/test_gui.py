@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import socket
 import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 import viser
 from viser.infra import _async_message_buffer
 
+from srwbc_viz.sim import commands as C
+from srwbc_viz.soak import GIZMO, WireClient
 from srwbc_viz.viz.app import App
 
 
@@ -115,3 +119,120 @@ def test_a_value_outside_a_widgets_range_is_named_and_refused(app):
     assert "not a finite number" in out_of_range(fx, float("-inf"))
     assert "outside the field's range [-200, 200]" in out_of_range(fx, 1e300)
     assert "max reflected [kg]: 1e+300 is outside the field's range [1, 100]" in out_of_range(threshold, 1e300)
+
+
+# ----------------------------------------------------------------- clients that speak viser's protocol
+def _frame(app: App):
+    telemetry = app.sim.telemetry
+    return telemetry.latest() if telemetry is not None else None
+
+
+def _wrench_ids(app: App) -> set[str]:
+    frame = _frame(app)
+    if frame is None:
+        return set()
+    return {frame["wrench_id"][k].decode() for k in np.flatnonzero(frame["wrench_active"])}
+
+
+async def _until(condition, what: str, timeout: float = 20.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        await asyncio.sleep(0.05)
+    raise AssertionError(f"never happened: {what} (waited {timeout:.0f} s)")
+
+
+async def _grab_right_tcp(app: App, client: WireClient) -> None:
+    """Start dragging the right TCP's push gizmo upwards (never released) until the engine has the spring."""
+    await _until(lambda: GIZMO in client.nodes and client.status, "the page received")
+    k = app.sim.info.anchors.index("right_tcp")
+    p = _frame(app)["anchor_pos"][k]
+    await client.drag(GIZMO, [p + [0.0, 0.0, 0.02 * j] for j in range(1, 4)], end=False)
+    await _until(lambda: "drag:right_tcp" in _wrench_ids(app), "the spring of the drag in the engine")
+
+
+def test_events_of_a_protocol_client_reach_the_engine(app):
+    """The soak's client speaks viser's protocol as the page does: its checkbox event disables a task in
+    the engine, and enables it again."""
+    i = app.sim.info.task_names.index("left_tcp_position")
+
+    async def scenario():
+        client = WireClient(app.url.replace("http", "ws"))
+        await client.connect()
+        try:
+            uuid = await _until(lambda: client.find("enabled", "4. left_tcp_position"), "the checkbox received")
+            await client.set_value(uuid, False)
+            await _until(lambda: _frame(app)["enabled"][i] == 0, "the task disabled in the engine")
+            await client.set_value(uuid, True)
+            await _until(lambda: _frame(app)["enabled"][i] == 1, "the task enabled again")
+        finally:
+            await client.close()
+
+    asyncio.run(scenario())
+
+
+def test_a_connection_dropped_mid_drag_leaves_no_spring(app):
+    """A client drags the right TCP's gizmo and its TCP connection is cut (no websocket close): the
+    server notices, and the engine drops the spring."""
+
+    async def scenario():
+        client = WireClient(app.url.replace("http", "ws"))
+        await client.connect()
+        await _grab_right_tcp(app, client)
+        await client.close(drop=True)
+        await _until(lambda: "drag:right_tcp" not in _wrench_ids(app), "the spring gone after the drop", 30)
+        await _until(lambda: not app.gizmos.owners, "no drag left in the GUI")
+
+    asyncio.run(scenario())
+
+
+def test_a_drag_held_across_a_scenario_switch_leaves_no_spring_when_its_client_goes(app):
+    """A drag held while the scenario is switched: the new engine starts without the spring, the drag
+    pulls again with its next move; its client then drops: no spring is left in the new scenario."""
+
+    async def scenario():
+        client = WireClient(app.url.replace("http", "ws"))
+        await client.connect()
+        await _grab_right_tcp(app, client)
+        session = app.sim.info.session
+        assert app.sim.request(C.LoadScenario("free")).ok
+        await _until(lambda: app.sim.info.session != session and _frame(app) is not None, "the new session")
+        k = app.sim.info.anchors.index("right_tcp")
+        for j in range(20):  # the person keeps moving the gizmo while the GUI rebuilds for the new session
+            p = _frame(app)["anchor_pos"][k] + [0.0, 0.0, 0.05]
+            await client.send({"type": "TransformControlsUpdateMessage", "name": GIZMO, "wxyz": (1.0, 0.0, 0.0, 0.0),
+                               "position": tuple(float(x) for x in p), "owner": ""})
+            await asyncio.sleep(0.05)
+            if j > 5 and "drag:right_tcp" in _wrench_ids(app):
+                break
+        assert "drag:right_tcp" in _wrench_ids(app), "the held drag did not pull in the new scenario"
+        await client.close(drop=True)
+        await _until(lambda: "drag:right_tcp" not in _wrench_ids(app), "the spring gone after the drop", 30)
+        await _until(lambda: not app.gizmos.owners, "no drag left in the GUI")
+
+    asyncio.run(scenario())
+
+
+def test_a_connection_that_goes_silent_mid_drag_loses_its_spring(app):
+    """A client whose connection goes silent mid-drag (no close, no reset: a network that vanished; here
+    it stops reading): the GUI closes the connection once it has taken no data for STALL_AFTER seconds
+    (the websocket keepalive cannot: its ping waits behind the queued data), and the spring goes. On
+    loopback the kernel's socket buffers first take ~20 s of the stream; hence the bound of a minute."""
+
+    async def scenario():
+        client = WireClient(app.url.replace("http", "ws"))
+        await client.connect()
+        await _grab_right_tcp(app, client)
+        client.ws.transport.pause_reading()
+        start = time.monotonic()
+        await _until(lambda: "drag:right_tcp" not in _wrench_ids(app), "the spring gone", 90)
+        took = time.monotonic() - start
+        assert took < 60.0, f"the spring stayed {took:.0f} s"
+        await _until(lambda: not app.gizmos.owners, "no drag left in the GUI")
+        await client.close(drop=True)
+        return took
+
+    took = asyncio.run(scenario())
+    print(f"spring dropped {took:.1f} s after the connection went silent")

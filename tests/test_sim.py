@@ -99,7 +99,7 @@ BAD_COMMANDS = [
     (C.SetTransition("soft"), "'smooth', 'hard', 'dls'"),
     (C.ClearWrench("ghost"), "no wrench"),
     (C.Pause(), "not an engine command"),
-    (C.SetThreshold("left_tcp_position", 1e300), "≤ 1e+06"),
+    (C.SetThreshold("left_tcp_position", 1e300), "≤ 1e+12"),
     (C.SetThreshold("left_tcp_position", float("inf")), "out of range"),
     (C.SetThreshold("left_tcp_position", "25"), "expected a number"),
     (C.SetActivationWidth("posture", float("nan")), "0 < h/δ < 1"),

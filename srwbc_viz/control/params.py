@@ -93,9 +93,10 @@ CONTROLLER_PARAMETERS: dict[str, Parameter] = {p.key: p for p in (
     _P("mu_mode", str, choices=MU_MODES),
     _P("mu_rate_limit", float, "> 0 [1/s²] (inf: off)", lambda x: x > 0, unit="1/s²"),
 )}
-#: Largest values a person can mean (anything beyond is a typo, e.g. 1e300 typed into a field): a
-#: reflected mass/inertia limit [kg or kg m²], a stiffness [N/m or Nm/rad], a damping [Ns/m or Nms/rad].
-MAX_REFLECTED_INERTIA = 1e6
+#: Largest values anyone can mean (beyond is a typo, e.g. 1e300 typed into a field): a reflected mass or
+#: inertia limit [kg or kg m²] (1e12: δ ≥ 1e-6, "never truncate" in practice; the tests use 1e9 so), a
+#: stiffness [N/m or Nm/rad], a damping [Ns/m or Nms/rad].
+MAX_REFLECTED_INERTIA = 1e12
 MAX_STIFFNESS = 1e7
 MAX_DAMPING = 1e6
 #: Per-task parameters (the gains' entries are checked with ``gain``), by key.

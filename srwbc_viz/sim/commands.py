@@ -307,13 +307,16 @@ class SpringWrench(Command):
 
 @dataclass(frozen=True)
 class ClearWrench(Command):
-    """Remove the wrench ``id`` (None: all wrenches)."""
+    """Remove the wrench ``id`` (None: all wrenches). ``missing_ok``: an ``id`` that is not there is no
+    error (a released drag whose spring a reset or a scenario switch removed already)."""
 
     id: str | None = None
+    missing_ok: bool = False
 
     def validate(self) -> None:
         if self.id is not None:
             check_wrench_id(self.id)
+        check_flag(self.missing_ok, "missing_ok")
 
 
 @dataclass(frozen=True)

@@ -319,7 +319,7 @@ class Engine:
             elif cmd.id in self.wrenches or cmd.id in self.springs:
                 self.wrenches.pop(cmd.id, None)
                 self.springs.pop(cmd.id, None)
-            else:
+            elif not cmd.missing_ok:
                 raise C.CommandError(f"no wrench {cmd.id!r}; active: {', '.join(self.wrench_ids()) or 'none'}")
         elif isinstance(cmd, C.TaskCommand):
             if cmd.task not in ctrl.task_names:

@@ -31,6 +31,8 @@ from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.loop import Loop, Runner, Stats, TelemetryReady, make_engine, raise_priority, warm_up_outside_fifo
 from srwbc_viz.sim.telemetry import SessionInfo, Telemetry
 
+RETIRE_AFTER = 2.0  # [s] a replaced telemetry block stays mapped this long (readers in other threads)
+
 __all__ = ["Crashed", "RestoreFailed", "SimProcess", "StandingBy", "Start", "Started", "exit_reason"]
 
 
@@ -168,6 +170,8 @@ class SimProcess:
         self._ids = itertools.count(1)
         self._answers: dict[int, C.Ack | Stats] = {}
         self._generation = 0
+        self._closed = False
+        self._retired: list[tuple[float, Telemetry]] = []  # replaced telemetry blocks, and since when
         self.process.start()
         if wait and not standby:
             self.wait_ready(start_timeout)
@@ -209,8 +213,8 @@ class SimProcess:
                 break
             timeout = 0.0
             if isinstance(msg, TelemetryReady):
-                if self.telemetry is not None:
-                    self.telemetry.close()
+                if self.telemetry is not None:  # closed a little later: another thread may be reading it
+                    self._retired.append((time.monotonic(), self.telemetry))
                 self.telemetry = Telemetry(msg.layout, name=msg.name)
                 self._generation += 1
                 self.info = replace(msg.info, generation=self._generation)
@@ -228,6 +232,8 @@ class SimProcess:
                 self.standing_by = True
             elif isinstance(msg, RestoreFailed):
                 self.restore_error = msg.reason
+        while self._retired and time.monotonic() - self._retired[0][0] > RETIRE_AFTER:
+            self._retired.pop(0)[1].close()
         if len(self._answers) > 1000:  # answers nobody waited for
             for key in sorted(self._answers)[:-100]:
                 del self._answers[key]
@@ -243,9 +249,15 @@ class SimProcess:
         if not isinstance(cmd, C.Command):
             raise C.CommandError(f"not a command: {cmd!r}")
         cmd.validate()
+        if self._closed:
+            raise C.CommandError("the simulation process has ended; nothing was sent")
         request_id = next(self._ids)
         self.commands.put(C.Request(request_id, cmd, session))
         return request_id
+
+    def answer(self, request_id: int):
+        """The Ack (or Stats) of request ``request_id`` if it came (read by any :meth:`poll`), else None."""
+        return self._answers.pop(request_id, None)
 
     def _wait(self, request_id: int, timeout: float, what: str):
         deadline = time.time() + timeout
@@ -299,6 +311,10 @@ class SimProcess:
         if self.telemetry is not None:  # the loop unlinks its block when it ends normally
             self.telemetry.close(unlink=self.process.exitcode not in (0, None))
             self.telemetry = None
+        for _since, telemetry in self._retired:
+            telemetry.close()
+        self._retired.clear()
+        self._closed = True
         for q in (self.commands, self.replies):  # a dead reader must not hold up this process's exit
             q.cancel_join_thread()
             q.close()

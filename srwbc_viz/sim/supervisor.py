@@ -14,12 +14,14 @@ starts it afresh.
 
 The supervisor has the parts of :class:`SimProcess`'s interface the GUI uses (``poll``, ``send``,
 ``telemetry``, ``info``, ...) and is driven by :meth:`Supervisor.poll`, which never blocks: call it often
-(the GUI does, at 30 Hz).
+(the GUI does, at 30 Hz). It may be used from several threads (the GUI's and a script's): one lock
+serialises polling and the state changes.
 """
 
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 from collections import deque
 
@@ -64,6 +66,7 @@ class Supervisor:
         self._standby_deaths = 0
         self._closed = False
         self._fresh = False  # the process taking over was asked for by a Reset while stopped
+        self._lock = threading.RLock()
         self.state = RUNNING
         self.restarts = 0
         self.notice = ""
@@ -72,7 +75,8 @@ class Supervisor:
         self._died_at = 0.0
         self._restore: C.RestoreState | None = None
         self._restore_note = ""
-        self._local_acks: deque[C.Ack] = deque()  # (appended by senders, emptied by poll: thread-safe)
+        self._local_acks: deque[C.Ack] = deque()  # answers given here, for poll (thread-safe)
+        self._local_answers: dict[int, C.Ack] = {}  # the same, for request
         self._local_ids = itertools.count(-2, -1)  # ids of the answers given here (negative)
         self.priority = self.active.priority
         self._keep_standby()
@@ -100,18 +104,19 @@ class Supervisor:
     def poll(self) -> list[C.Ack]:
         """Read the running process's messages and supervise (restart after a death); returns the acks,
         also those of commands answered here. Never blocks."""
-        acks = []
-        while self._local_acks:
-            acks.append(self._local_acks.popleft())
-        active = self.active
-        if active is not None:
-            acks += active.poll()
-            if not active.alive:
-                self._died()
-            elif self.state == RESTARTING and active.telemetry is not None:
-                self._took_over()
-        self._keep_standby()
-        return acks
+        with self._lock:
+            acks = []
+            while self._local_acks:
+                acks.append(self._local_acks.popleft())
+            active = self.active
+            if active is not None:
+                acks += active.poll()
+                if not active.alive:
+                    self._died()
+                elif self.state == RESTARTING and active.telemetry is not None:
+                    self._took_over()
+            self._keep_standby()
+            return acks
 
     def send(self, cmd: C.Command, session: str | None = None) -> int:
         """Send a command to the running process (its own checks first: CommandError if it fails them).
@@ -123,6 +128,10 @@ class Supervisor:
         if not isinstance(cmd, C.Command):
             raise C.CommandError(f"not a command: {cmd!r}")
         cmd.validate()
+        with self._lock:
+            return self._send(cmd, session)
+
+    def _send(self, cmd: C.Command, session: str | None) -> int:
         if self.state == STOPPED:
             request_id = next(self._local_ids)
             if isinstance(cmd, C.Reset | C.LoadScenario):
@@ -131,29 +140,39 @@ class Supervisor:
                 self._start(scenario, None, "")
                 self._fresh = True
                 self.notice = f"starting {scenario} afresh… (restarts {self.restarts})"
-                self._local_acks.append(C.Ack(request_id, True))
+                self._answer(C.Ack(request_id, True))
             else:
-                self._local_acks.append(C.Ack(request_id, False, f"the simulation is stopped ({self.notice}); "
-                                                                 "press Reset to start it again"))
+                self._answer(C.Ack(request_id, False, f"the simulation is stopped ({self.notice}); press Reset "
+                                                      "to start it again"))
             return request_id
         active = self.active
         if active is None:  # (between a death and the take-over, seen from another thread)
             request_id = next(self._local_ids)
-            self._local_acks.append(C.Ack(request_id, False, "the simulation is restarting; try again"))
+            self._answer(C.Ack(request_id, False, "the simulation is restarting; try again"))
             return request_id
         return active.send(cmd, session)
+
+    def _answer(self, ack: C.Ack) -> None:
+        self._local_acks.append(ack)
+        self._local_answers[ack.request_id] = ack
+        if len(self._local_answers) > 100:
+            self._local_answers.pop(next(iter(self._local_answers)))
 
     def request(self, cmd: C.Command, timeout: float = 10.0, session: str | None = None) -> C.Ack:
         """Send a command and wait for its Ack (supervising meanwhile)."""
         try:
-            request_id = self.send(cmd, session)
+            with self._lock:
+                request_id = self.send(cmd, session)
+                process = self.active
         except C.CommandError as exc:
             return C.Ack(-1, False, str(exc))
         deadline = time.time() + timeout
         while time.time() < deadline:
-            for ack in self.poll():
-                if ack.request_id == request_id:
-                    return ack
+            self.poll()
+            answer = self._local_answers.pop(request_id, None) if request_id < 0 else (
+                process.answer(request_id) if process is not None else None)  # (whoever polled)
+            if answer is not None:
+                return answer
             time.sleep(0.02)
         raise SrwbcError(f"no answer to {cmd!r} within {timeout} s")
 
@@ -167,12 +186,13 @@ class Supervisor:
         return self.notice
 
     def close(self) -> None:
-        for sim in (self.active, self.standby):
-            if sim is not None:
-                sim.close()
-        self.active = self.standby = None
-        self.state = STOPPED
-        self._closed = True
+        with self._lock:
+            for sim in (self.active, self.standby):
+                if sim is not None:
+                    sim.close()
+            self.active = self.standby = None
+            self.state = STOPPED
+            self._closed = True
 
     def __enter__(self) -> Supervisor:
         return self

@@ -52,6 +52,7 @@ SCENE_HZ = 30.0
 MIN_GAP = 0.005  # [s] at least this long between two updates: the event loop serves the callbacks and sends
                  # the messages in between
 CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
+STALL_AFTER = 10.0  # [s] a client whose connection has taken none of the data waiting for it this long is gone
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
 
@@ -109,7 +110,10 @@ class App:
         self.gizmos: Gizmos | None = None
         self.tasks: TaskPanels | None = None
         self._since = 0
+        self._stalls: dict[int, tuple[int, float]] = {}  # client id -> (unsent bytes, since when)
         self.scene_updates = 0  # frames drawn (the scene update rate, for benchmarks)
+        self.update_rate = 0.0  # [1/s] of those, over the last second
+        self._rate = (0, time.time())
         self._last = {"panel": 0.0, "plot": 0.0}
         try:
             self.call(self._build)
@@ -165,7 +169,12 @@ class App:
         def client_connected(_client) -> None:
             self._last["panel"] = 0.0  # refresh the status line soon
 
+        def client_disconnected(client) -> None:
+            if self.gizmos is not None:
+                self.gizmos.drop_client(client.client_id)
+
         server.on_client_connect(self.faults.callback("client connect", client_connected))
+        server.on_client_disconnect(self.faults.callback("client disconnect", client_disconnected))
         self._rebuild()
 
     def _scenario_name(self) -> str:
@@ -241,24 +250,64 @@ class App:
             return
         now = time.time()
         self.scene_updates += 1
+        if now - self._rate[1] >= 1.0:
+            self.update_rate = (self.scene_updates - self._rate[0]) / (now - self._rate[1])
+            self._rate = (self.scene_updates, now)
         with self.server.atomic():
             run("scene", self.scene.update, frame)
             run("gizmos", self.gizmos.follow, frame)
             if now - self._last["panel"] >= 1.0 / PANEL_HZ:
                 self._last["panel"] = now
+                run("stalled clients", self._drop_stalled_clients)
+                run("drags", self.gizmos.drop_orphans, set(self.server.get_clients()))
                 run("controls", self.controls.show, frame, self._notices(), self._status_extra())
                 run("tasks", self.tasks.show, frame)
             if now - self._last["plot"] >= 1.0 / PLOT_HZ and self.plots.ready:
                 self._last["plot"] = now
                 run("plots", self.plots.show)
 
+    def _drop_stalled_clients(self) -> None:
+        """Close the connections that stopped taking data (their drags end with them).
+
+        A network that vanishes sends no close and no reset. The websocket keepalive (a ping every 20 s)
+        would notice, but its ping waits behind the data already queued for that client, and with the
+        GUI streaming to it the queue is full within seconds: the ping never leaves, and the connection
+        (with a held drag's spring) would stay until TCP gives up, ~15 min. So: a connection whose unsent
+        data has not shrunk for STALL_AFTER seconds is aborted; viser then ends the client's drags and
+        forgets it. viser 1.1.1 has no public handle on a client's connection, hence the defensive reach
+        into its websocket server (if that changes, the keepalive and TCP remain).
+        """
+        connections = getattr(getattr(self.server, "_websock_server", None), "_live_connections", None)
+        if not isinstance(connections, dict):
+            return
+        now = time.monotonic()
+        seen = {}
+        for client_id, connection in list(connections.items()):
+            transport = getattr(connection, "transport", None)
+            if transport is None or transport.is_closing():
+                continue
+            queued = transport.get_write_buffer_size()
+            last = self._stalls.get(client_id)
+            if queued == 0 or last is None or queued < last[0]:
+                seen[client_id] = (queued, now)
+                continue
+            seen[client_id] = last
+            if now - last[1] >= STALL_AFTER:
+                print(f"srwbc-viz: client {client_id} took no data for {now - last[1]:.0f} s; closing its "
+                      "connection", flush=True)
+                if self.gizmos is not None:
+                    self.gizmos.drop_client(client_id)
+                transport.abort()
+        self._stalls = seen
+
     def _notices(self) -> str:
         """The messages under the controls: the last restart, the last rejection, the last GUI failure."""
         return "  \n".join(text for text in (self.sim.notice, self._message, self.faults.summary()) if text)
 
     def _status_extra(self) -> str:
-        """The end of the status line: what went wrong so far, if anything."""
-        extra = f" · restarts {self.sim.restarts}" if self.sim.restarts else ""
+        """The end of the status line: the GUI's update rate, and what went wrong so far, if anything."""
+        extra = f" · GUI {self.update_rate:.0f} updates/s"
+        extra += f" · restarts {self.sim.restarts}" if self.sim.restarts else ""
         return extra + (f" · GUI errors {self.faults.count}" if self.faults.count else "")
 
     def _show_outage(self) -> None:

@@ -2,7 +2,11 @@
 
 * Push gizmos sit at every task anchor that is a link, plus one at a link picked in the Push tab:
   dragging one applies a spring wrench pulling that point towards the gizmo (like MuJoCo's viewer
-  perturbation); releasing it (or the browser disconnecting mid-drag: viser ends the drag) removes it.
+  perturbation); releasing it removes it. So does the dragging client going away in any way: a closed
+  page or a dropped connection (viser ends its drags when it notices the disconnect, and :meth:`Gizmos.drop_client`
+  runs on disconnect too), and :meth:`Gizmos.drop_orphans` sweeps drags of clients no longer connected.
+  A scenario switch or a restart of the loop starts a new engine without springs; a drag still held then
+  pulls again with its next move, and its release is sent as "remove if there" (``missing_ok``).
 * Target gizmos sit at every task anchor's target: dragging one sets the target of each task on that
   anchor, converted by the task itself (``Task.reference_from_pose``).
 """
@@ -42,6 +46,7 @@ class Gizmos:
         self.tasks = [Task.from_spec(spec) for spec in info.tasks]
         self.extra_link = "(none)"
         self.dragging: set[str] = set()
+        self.owners: dict[str, int] = {}  # drag key -> id of the client dragging
         self._push: dict[str, viser.TransformControlsHandle] = {}
         for anchor in info.anchors:
             if anchor in links:
@@ -67,10 +72,10 @@ class Gizmos:
             if target == "(none)":
                 return
             if event.phase == "end":
-                self.dragging.discard(wrench_id)
-                self.send(C.ClearWrench(wrench_id))
+                self._release(wrench_id)
                 return
             self.dragging.add(wrench_id)
+            self.owners[wrench_id] = event.client_id
             self.send(C.SpringWrench(wrench_id, target, target=tuple(float(x) for x in gizmo.position),
                                      stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING))
 
@@ -84,9 +89,10 @@ class Gizmos:
 
         def dragged(event) -> None:
             if event.phase == "end":
-                self.dragging.discard(key)
+                self._release(key)
                 return
             self.dragging.add(key)
+            self.owners[key] = event.client_id
             position = np.asarray(gizmo.position, dtype=float)
             rotation = vtf.SO3(np.asarray(gizmo.wxyz, dtype=float)).as_matrix()
             for task in tasks:
@@ -96,6 +102,23 @@ class Gizmos:
 
         self.guard.listen(gizmo.on_update, dragged, "target gizmo")
         return gizmo
+
+    def _release(self, key: str) -> None:
+        """A drag ended: a push drag's spring goes (if the engine still has it)."""
+        self.dragging.discard(key)
+        self.owners.pop(key, None)
+        if key.startswith("drag:"):
+            self.send(C.ClearWrench(key, missing_ok=True))
+
+    def drop_client(self, client_id: int) -> None:
+        """End every drag of a client that went away."""
+        for key in [k for k, owner in self.owners.items() if owner == client_id]:
+            self._release(key)
+
+    def drop_orphans(self, connected) -> None:
+        """End every drag whose client is no longer among ``connected`` (client ids)."""
+        for key in [k for k, owner in self.owners.items() if owner not in connected]:
+            self._release(key)
 
     def set_visibility(self, mode: str, extra_link: str) -> None:
         """Show the push gizmos (mode "push"), the target gizmos ("targets") or none ("off")."""
