@@ -35,6 +35,8 @@ def _serve(args: argparse.Namespace) -> int:
     app = App(host=args.host, port=args.port, scenario=args.scenario, sensing=args.sensing)
     signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
     print(f"srwbc-viz: serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)", flush=True)
+    if app.exposure:
+        print(f"srwbc-viz: WARNING: {app.exposure}", flush=True)
     try:
         app.run()
     except KeyboardInterrupt:

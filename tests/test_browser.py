@@ -13,6 +13,7 @@ import io
 import os
 import re
 import shutil
+import signal
 import socket
 import tempfile
 import time
@@ -541,3 +542,128 @@ def test_two_clients_act_and_one_leaves(app, context, gui, clean):
     _press_gizmo_axis(app, gui, "right_tcp", axis=2, pixels=40)  # (raises unless drag:right_tcp appears)
     gui.page.mouse.up()
     wait_for(app, lambda f: active_wrench(f, "drag:right_tcp") is None, "released on page 1")
+
+
+def _page_says(gui: Gui, pattern: str, what: str, timeout: float = STEP_TIMEOUT):
+    """Wait until the page shows text matching ``pattern`` (a notification or a panel); returns it."""
+    locator = gui.page.get_by_text(re.compile(pattern))
+    return wait_until(lambda: locator.count() > 0 and locator.first.text_content(), what, timeout)
+
+
+def _close_notifications(gui: Gui) -> None:
+    for button in gui.page.locator(".mantine-Notification-closeButton").all():
+        if button.is_visible():
+            button.click()
+
+
+def test_typed_nan_1e300_and_minus_inf_change_nothing_and_the_page_says_why(app, gui, clean):
+    """A person types nan, 1e300 and -inf into a threshold's number field, the Fz field and the typed-wrench
+    field. The engine's thresholds and wrenches stay as they were, and whatever reaches the server is
+    refused with its reason on the page. The typed wrench reaches it as typed. viser's number fields let
+    only digits, "-" and "." through and send only finite numbers: "1e300" arrives as 1300, outside the
+    field's range (refused, with that reason); "nan" and "-inf" leave nothing to send (an empty field, a
+    lone "-"), so nothing reaches the engine — and should one of them arrive as a number, it must be
+    refused with a reason as well."""
+    i = app.sim.info.task_names.index(TASK)
+    before = latest(app)["max_refl_setting"].copy()
+    gui.tab("Tasks")
+    _thumb, number = gui.slider(gui.level(TASK), "max reflected [kg]")
+    for text in ("1e300", "-inf", "nan"):
+        refused = len(app.refusals)
+        number.fill(text)
+        number.press("Enter")
+        time.sleep(1.5)
+        assert np.array_equal(latest(app)["max_refl_setting"], before), f"typing {text!r} changed a threshold"
+        if text == "1e300" or len(app.refusals) > refused:
+            reason = wait_until(lambda r=refused: len(app.refusals) > r and app.refusals[-1], f"{text!r} refused")
+            assert "max reflected [kg]" in reason and "outside the field's range [1, 100]" in reason
+            _page_says(gui, re.escape(reason), f"the page says why {text!r} typed into the threshold was refused")
+        _close_notifications(gui)
+    assert latest(app)["max_refl_setting"][i] == before[i]
+
+    gui.tab("Push")
+    point = gui.page.get_by_role("combobox", name="Interaction point")
+    point.click()
+    gui.page.get_by_role("option", name="right_tcp", exact=True).click()
+    wait_until(lambda: app.push.point.value == "right_tcp", "right_tcp chosen")
+    label = gui.page.locator("label").filter(has_text=re.compile(r"^Typed wrench$"))
+    typed = label.locator("xpath=../../..").locator("input")  # (the label's row: label, then the field)
+    apply = gui.page.get_by_role("button", name="Apply typed wrench", exact=True)
+    for text, reason in (("0 0 nan 0 0 0", r"Fz \[N\]: nan is not a finite number"),
+                         ("0 0 1e300 0 0 0", r"Fz \[N\]: 1e\+300 is outside the field's range \[-200, 200\]"),
+                         ("0 0 -inf 0 0 0", r"Fz \[N\]: -inf is not a finite number")):
+        typed.fill(text)
+        wait_until(lambda text=text: app.push.typed.value == text, "the typed text on the server")
+        apply.click()
+        _page_says(gui, reason, f"the page says why the typed wrench {text!r} was refused")
+        time.sleep(0.3)
+        assert not latest(app)["wrench_active"].any(), f"the typed wrench {text!r} was applied"
+        _close_notifications(gui)
+    _thumb, number = gui.slider(gui.page, "Fz [N]")
+    for text in ("1e300", "-inf", "nan"):
+        refused = len(app.refusals)
+        number.fill(text)
+        number.press("Enter")
+        time.sleep(1.5)
+        assert not latest(app)["wrench_active"].any(), f"{text!r} typed into Fz applied a wrench"
+        if text == "1e300" or len(app.refusals) > refused:
+            reason = wait_until(lambda r=refused: len(app.refusals) > r and app.refusals[-1], f"{text!r} refused")
+            assert "Fz [N]" in reason and "outside the field's range [-200, 200]" in reason
+            _page_says(gui, re.escape(reason), f"the page says why {text!r} typed into Fz was refused")
+        _close_notifications(gui)
+    typed.fill("0 0 25 0 0 0")  # and a good one is applied, from the same field
+    wait_until(lambda: app.push.typed.value == "0 0 25 0 0 0", "the typed text on the server")
+    apply.click()
+    wait_for(app, lambda f: (s := active_wrench(f, "sliders:right_tcp")) is not None
+             and np.array_equal(f["wrench_force"][s], [0.0, 0.0, 25.0]), "the typed wrench applied")
+    gui.page.get_by_role("button", name="Clear wrench", exact=True).click()
+    wait_for(app, lambda f: active_wrench(f, "sliders:right_tcp") is None, "the typed wrench cleared")
+
+
+def test_kill_9_of_the_loop_five_times(app, gui, clean):
+    """The loop process is killed (kill -9) five times during a run. Each time the page shows the restart
+    within 2 s ("simulation restarted after SIGKILL … (restarts n)"), and then the simulation moves on the
+    page, a push from the Push tab lifts the right TCP and a click on a task's checkbox disables and enables
+    it in the engine. The kills are 16 s apart or more (three deaths within 30 s would leave it stopped)."""
+    k = app.sim.info.anchors.index("right_tcp")
+    i = app.sim.info.task_names.index(TASK)
+    messages = gui.page.locator("p").filter(has_text="simulation restarted after")
+    restarts0, last_kill, timings = app.sim.restarts, 0.0, []
+    for n in range(1, 6):
+        wait_until(lambda: app.sim.standby is not None and app.sim.standby.standing_by, "a standby ready", 180)
+        time.sleep(max(0.0, last_kill + 16.0 - time.monotonic()))
+        gui.tab("Simulation")
+        pid = app.sim.process.pid
+        os.kill(pid, signal.SIGKILL)
+        last_kill = killed = time.monotonic()
+        pattern = re.compile(rf"simulation restarted after SIGKILL .*\(restarts {restarts0 + n}\)")
+        wait_until(lambda p=pattern: any(p.search(t) for t in messages.all_text_contents()),
+                   f"the page showing restart {n}", 10)
+        shown = time.monotonic() - killed
+        timings.append(round(shown, 2))
+        assert shown < 2.0, f"restart {n} took {shown:.2f} s to show on the page"
+        assert app.sim.process.pid != pid
+        t1 = _status_time(gui)  # moves: the simulation runs on, on the page
+        wait_until(lambda t1=t1: _status_time(gui) > t1 + 0.5, "the status line's time advancing")
+
+        gui.tab("Push")  # pushes
+        point = gui.page.get_by_role("combobox", name="Interaction point")
+        if point.input_value() != "right_tcp":
+            point.click()
+            gui.page.get_by_role("option", name="right_tcp", exact=True).click()
+        wait_until(lambda: app.push.point.value == "right_tcp", "right_tcp chosen")
+        z0 = float(latest(app)["anchor_pos"][k][2])
+        thumb, _ = gui.slider(gui.page, "Fz [N]")
+        assert gui.drag_thumb(thumb, +30) >= 20
+        wait_for(app, lambda f, z0=z0: active_wrench(f, "sliders:right_tcp") is not None
+                 and f["anchor_pos"][k][2] > z0 + 0.005, f"after restart {n}: the pushed right TCP rising")
+        gui.page.get_by_role("button", name="Clear wrench", exact=True).click()
+        wait_for(app, lambda f: active_wrench(f, "sliders:right_tcp") is None, "the push cleared")
+
+        gui.tab("Tasks")  # toggles
+        checkbox = gui.level(TASK).get_by_label("enabled", exact=True)
+        checkbox.click()
+        wait_for(app, lambda f: f["enabled"][i] == 0, f"after restart {n}: {TASK} disabled from the page")
+        checkbox.click()
+        wait_for(app, lambda f: f["enabled"][i] == 1, f"after restart {n}: {TASK} enabled again")
+    print(f"\nthe page showed each restart after {timings} s")

@@ -236,3 +236,46 @@ def test_a_connection_that_goes_silent_mid_drag_loses_its_spring(app):
 
     took = asyncio.run(scenario())
     print(f"spring dropped {took:.1f} s after the connection went silent")
+
+
+def test_loopback_or_not():
+    from srwbc_viz.viz.app import exposure_warning, is_loopback
+
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1") and is_loopback("127.0.0.5")
+    assert not is_loopback("0.0.0.0") and not is_loopback("::") and not is_loopback("192.168.1.7")
+    assert exposure_warning("127.0.0.1", 8080) == ""
+    assert "anyone who can reach this port can watch and drive" in exposure_warning("0.0.0.0", 8081)
+
+
+def test_serving_beyond_loopback_warns_at_start_and_on_the_page_and_sigterm_stops_cleanly(tmp_path):
+    """python app.py --host 0.0.0.0: the console and the page say that anyone who can reach the port can
+    drive the simulation; SIGTERM then stops the app (and its loop processes) with exit code 0."""
+    import signal
+
+    from srwbc_viz.soak import free_port, start_app, wait_http
+
+    port = free_port()
+    log = tmp_path / "app.log"
+    app = start_app(port, log, ("--host", "0.0.0.0"))
+    try:
+        wait_http(f"http://127.0.0.1:{port}/", app, 300)
+        wait_until(lambda: "WARNING: served on 0.0.0.0" in log.read_text(), "the warning printed", 30)
+        assert "anyone who can reach this port can watch and drive the simulation" in log.read_text()
+
+        async def page_warning() -> str:
+            client = WireClient(f"ws://127.0.0.1:{port}")
+            await client.connect()
+            try:
+                def found():
+                    return next((w["props"]["_markdown"] for w in client.widgets.values()
+                                 if "Open to the network" in str(w["props"].get("_markdown", ""))
+                                 and w["props"].get("visible")), None)
+                return await _until(found, "the warning on the page")
+            finally:
+                await client.close()
+
+        assert "anyone who can reach this port" in asyncio.run(page_warning())
+    finally:
+        app.send_signal(signal.SIGTERM)
+        code = app.wait(60)
+    assert code == 0, log.read_text()[-2000:]

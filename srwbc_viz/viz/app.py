@@ -26,9 +26,11 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import ipaddress
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -46,7 +48,7 @@ from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels
 from srwbc_viz.viz.plots import Plots
 from srwbc_viz.viz.scene import RobotScene
 
-__all__ = ["PUSH_STIFFNESS", "App", "check_port_free"]
+__all__ = ["PUSH_STIFFNESS", "App", "check_port_free", "exposure_warning", "is_loopback"]
 
 SCENE_HZ = 30.0
 MIN_GAP = 0.005  # [s] at least this long between two updates: the event loop serves the callbacks and sends
@@ -55,6 +57,27 @@ CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
 STALL_AFTER = 10.0  # [s] a client whose connection has taken none of the data waiting for it this long is gone
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address or a name) is this machine only (127.0.0.0/8, ::1, localhost)."""
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        pass
+    try:
+        addresses = {info[4][0] for info in socket.getaddrinfo(host, None)}
+    except OSError:
+        return False
+    return bool(addresses) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses)
+
+
+def exposure_warning(host: str, port: int) -> str:
+    """What to say when serving beyond this machine ("" on loopback)."""
+    if is_loopback(host):
+        return ""
+    return (f"served on {host}:{port}: anyone who can reach this port can watch and drive the simulation "
+            "(viser has no access control; see the README, 'Sharing a simulation')")
 
 
 def check_port_free(host: str, port: int) -> None:
@@ -96,6 +119,7 @@ class App:
         if actual != port:  # lost a race for the port: say where we really are
             print(f"srwbc-viz: port {port} was taken; serving on port {actual}")
         self.url = f"http://{host}:{actual}"
+        self.exposure = exposure_warning(host, actual)  # "" on loopback
         self.faults = FaultLog()
         self._message = ""
         self._stop = threading.Event()
@@ -104,11 +128,14 @@ class App:
         self._loop_thread = self._run_on_loop(threading.get_ident)
         self._generation = -1
         self._session: str | None = None
+        self._senders: dict[int, int] = {}  # request id -> id of the client whose input it was
+        self.refusals: deque[str] = deque(maxlen=100)  # the reasons shown for refused input, newest last
         self._robot_source = None
         self._anchors: tuple[str, ...] | None = None
         self.scene: RobotScene | None = None
         self.gizmos: Gizmos | None = None
         self.tasks: TaskPanels | None = None
+        self._hierarchy = None
         self._since = 0
         self._stalls: dict[int, tuple[int, float]] = {}  # client id -> (unsent bytes, since when)
         self.scene_updates = 0  # frames drawn (the scene update rate, for benchmarks)
@@ -158,7 +185,7 @@ class App:
         self.tab_plots = tabs.add_tab("Plots")
         self.guard = EditGuard(self._send, self.faults, self.reject)
         self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(list_scenarios()),
-                                     self._scenario_name())
+                                     self._scenario_name(), self.exposure)
         self.push = PushPanel(server, self.tab_push, self.guard)
         self.plots = Plots(server, self.tab_plots)
         self.guard.listen(self.controls.gizmo_mode.on_update, lambda _event: self._update_gizmo_visibility(),
@@ -181,18 +208,28 @@ class App:
         name = str(self.sim.info.scenario)
         return name if name in list_scenarios() else list_scenarios()[0]
 
-    def _send(self, cmd: C.Command) -> int | None:
-        """Send a command of the page (for the session it was built for); a rejected one is shown."""
+    def _send(self, cmd: C.Command, client=None) -> int | None:
+        """Send a command of the page (for the session it was built for); if it is rejected, here or by the
+        loop, the page says why (and ``client``, the page that sent it, gets a notification)."""
         try:
-            return self.sim.send(cmd, session=self._session)
+            request_id = self.sim.send(cmd, session=self._session)
         except C.CommandError as exc:
-            self.reject(str(exc))
+            self.reject(str(exc), client)
             return None
+        if client is not None:
+            self._senders[request_id] = client.client_id
+            while len(self._senders) > 200:
+                self._senders.pop(next(iter(self._senders)))
+        return request_id
 
-    def reject(self, reason: str) -> None:
-        """Show on the page why a command was not applied."""
-        self._message = f"rejected: {reason}"
+    def reject(self, reason: str, client=None) -> None:
+        """Show on the page why a command was not applied: under the controls for everyone, and as a
+        notification to ``client`` (the page whose input it was; a viser ClientHandle), where it looks."""
+        self.refusals.append(reason)
+        self._message = f"rejected ({time.strftime('%H:%M:%S')}): {reason}"
         self._last["panel"] = 0.0  # show it at the next update
+        if client is not None:
+            client.add_notification("Not applied", reason, color="red", auto_close_seconds=8.0)
 
     def _rebuild(self) -> None:
         """(Re)create the scene, gizmos and task panels for the running session."""
@@ -210,9 +247,12 @@ class App:
             self.gizmos = Gizmos(self.server, info, self.scene, links, self.guard)
             points = [a for a in info.anchors if a in links] + [link for link in links if link not in info.anchors]
             self.push.set_points(points, links)
-        if self.tasks is not None:
-            self.tasks.remove()
-        self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
+        hierarchy = (info.tasks, info.offsets)
+        if self.tasks is None or hierarchy != self._hierarchy:  # (a restart or a reload keeps the same panels)
+            if self.tasks is not None:
+                self.tasks.remove()
+            self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
+            self._hierarchy = hierarchy
         self.plots.reset(info.task_names)
         self._since = 0
         self.guard.sync(self.controls.scenario, self._scenario_name())
@@ -232,8 +272,9 @@ class App:
         run = self.faults.run
         acks = run("supervision", self.sim.poll) or []
         for ack in acks:
+            sender = self._senders.pop(ack.request_id, None)
             if not ack.ok:
-                self.reject(ack.reason)
+                self.reject(ack.reason, self.server.get_clients().get(sender) if sender is not None else None)
         if self.sim.telemetry is None:  # the loop process died: restarting, or stopped
             run("status", self._show_outage)
             return

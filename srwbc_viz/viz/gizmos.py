@@ -77,7 +77,7 @@ class Gizmos:
             self.dragging.add(wrench_id)
             self.owners[wrench_id] = event.client_id
             self.send(C.SpringWrench(wrench_id, target, target=tuple(float(x) for x in gizmo.position),
-                                     stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING))
+                                     stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING), event.client)
 
         self.guard.listen(gizmo.on_update, dragged, "push gizmo")
         return gizmo
@@ -98,7 +98,7 @@ class Gizmos:
             for task in tasks:
                 reference = task.reference_from_pose(position, rotation)
                 if reference is not None:
-                    self.send(C.SetTarget(task.name, _tuples(reference)))
+                    self.send(C.SetTarget(task.name, _tuples(reference)), event.client)
 
         self.guard.listen(gizmo.on_update, dragged, "target gizmo")
         return gizmo

@@ -27,7 +27,7 @@ TORQUE_RANGE = 50.0     # [N m]
 TRANSITIONS = tuple(TRANSITION_CODES)
 GIZMO_MODES = ("push: drag to apply a spring force", "move targets", "off")
 
-Send = Callable[[C.Command], object]
+Send = Callable[..., object]  # send(command, client=None): the client (a viser ClientHandle) is told if it fails
 
 
 def out_of_range(handle, value) -> str | None:
@@ -59,7 +59,7 @@ class EditGuard:
     flicker back).
     """
 
-    def __init__(self, send: Send, faults: FaultLog, reject: Callable[[str], None]):
+    def __init__(self, send: Send, faults: FaultLog, reject: Callable[..., None]):
         self.send = send
         self.faults = faults
         self.reject = reject
@@ -82,16 +82,16 @@ class EditGuard:
             problem = out_of_range(handle, handle.value)
             if problem is not None:  # refused at the edge: the next sync shows the engine's value again
                 self._edited.pop(id(handle), None)
-                self.reject(problem)
+                self.reject(problem, event.client)
                 return
             self._edited[id(handle)] = time.monotonic()
             try:
                 cmd = make_command(handle.value)
             except C.CommandError as exc:
                 self._edited.pop(id(handle), None)
-                self.reject(str(exc))
+                self.reject(str(exc), event.client)
                 return
-            self.send(cmd)
+            self.send(cmd, event.client)
 
         self.listen(handle.on_update, callback, "widget")
 
@@ -102,15 +102,16 @@ class EditGuard:
 
 
 class ControlPanel:
-    """Tab *Simulation*: status line, divergence alert, run buttons, speed, scenario, transition mode,
-    null-space compliance, gizmo mode, messages."""
+    """Tab *Simulation*: a warning when served beyond this machine, status line, divergence alert, run
+    buttons, speed, scenario, transition mode, null-space compliance, gizmo mode, messages."""
 
     def __init__(self, server: viser.ViserServer, tab, guard: EditGuard, scenarios: tuple[str, ...],
-                 scenario: str):
+                 scenario: str, exposure: str = ""):
         gui = server.gui
         self.server = server
         self.guard = guard
         with tab:
+            self.exposure = gui.add_markdown(f"⚠️ **Open to the network** — {exposure}", visible=bool(exposure))
             self.status = gui.add_markdown("starting…")
             self.alert = gui.add_markdown("", visible=False)
             self.alert_reset = gui.add_button("Reset after divergence", color="red", visible=False)
@@ -124,11 +125,12 @@ class ControlPanel:
 
         def run_button(event) -> None:
             value = event.target.value
-            guard.send({"Pause": C.Pause(), "Play": C.Resume(), "Step": C.SingleStep(1), "Reset": C.Reset()}[value])
+            guard.send({"Pause": C.Pause(), "Play": C.Resume(), "Step": C.SingleStep(1), "Reset": C.Reset()}[value],
+                       event.client)
 
-        def reset_after_divergence(_event) -> None:
-            guard.send(C.Reset())
-            guard.send(C.Resume())
+        def reset_after_divergence(event) -> None:
+            guard.send(C.Reset(), event.client)
+            guard.send(C.Resume(), event.client)
 
         guard.listen(buttons.on_click, run_button, "run buttons")
         guard.listen(self.alert_reset.on_click, reset_after_divergence, "reset button")
@@ -251,7 +253,7 @@ class TaskPanels:
 
 
 class PushPanel:
-    """Tab *Push*: a constant wrench (world axes) at an interaction point, set with six sliders."""
+    """Tab *Push*: a constant wrench (world axes) at an interaction point, set with six sliders or typed."""
 
     def __init__(self, server: viser.ViserServer, tab, guard: EditGuard):
         gui = server.gui
@@ -266,6 +268,9 @@ class PushPanel:
                             for label in ("Fx [N]", "Fy [N]", "Fz [N]")]
             self.sliders += [gui.add_slider(label, min=-TORQUE_RANGE, max=TORQUE_RANGE, step=0.5, initial_value=0.0)
                              for label in ("Tx [N m]", "Ty [N m]", "Tz [N m]")]
+            self.typed = gui.add_text("Typed wrench", initial_value="0 0 0 0 0 0",
+                                      hint="Fx Fy Fz [N] Tx Ty Tz [N m], world axes, at the interaction point")
+            apply_typed = gui.add_button("Apply typed wrench")
             clear = gui.add_button("Clear wrench")
             clear_all = gui.add_button("Clear all wrenches")
             self.extra_link = gui.add_dropdown("Extra push gizmo at link", ("(none)",), initial_value="(none)")
@@ -278,19 +283,48 @@ class PushPanel:
             for slider, v in zip(self.sliders, self._wrench.get(self.point.value, np.zeros(6)), strict=True):
                 slider.value = float(v)  # a server-side assignment: the slider callback ignores it
 
-        def clear_wrench(_event) -> None:
+        def clear_wrench(event) -> None:
             link = self.point.value
             self._wrench.pop(link, None)
             self._zero_sliders()
-            self.send(C.ClearWrench(f"sliders:{link}"))
+            self.send(C.ClearWrench(f"sliders:{link}", missing_ok=True), event.client)
 
-        def clear_all_wrenches(_event) -> None:
+        def clear_all_wrenches(event) -> None:
             self.reset()
-            self.send(C.ClearWrench(None))
+            self.send(C.ClearWrench(None), event.client)
+
+        def apply_typed_wrench(event) -> None:
+            try:
+                values = self.parse_wrench(self.typed.value)
+            except C.CommandError as exc:
+                self.reject(f"typed wrench: {exc}", event.client)
+                return
+            self._apply(values, event.client)
+            for slider, v in zip(self.sliders, values, strict=True):
+                slider.value = float(v)
 
         guard.listen(self.point.on_update, point_changed, "interaction point")
         guard.listen(clear.on_click, clear_wrench, "clear wrench")
+        guard.listen(apply_typed.on_click, apply_typed_wrench, "typed wrench")
         guard.listen(clear_all.on_click, clear_all_wrenches, "clear all wrenches")
+
+    def parse_wrench(self, text: str) -> np.ndarray:
+        """Six numbers (spaces or commas between them) within the sliders' ranges, or CommandError saying
+        what is wrong (anything typed reaches the server as typed: ``nan``, ``-inf``, ``1e300``)."""
+        tokens = str(text).replace(",", " ").split()
+        if len(tokens) != 6:
+            raise C.CommandError(f"expected 6 numbers (Fx Fy Fz Tx Ty Tz), got {len(tokens)}: {text!r}")
+        values = []
+        for token, slider in zip(tokens, self.sliders, strict=True):
+            try:
+                x = float(token)
+            except ValueError:
+                raise C.CommandError(f"{slider.label}: {token!r} is not a number; nothing was changed") from None
+            problem = out_of_range(slider, x)
+            if problem is not None:
+                raise C.CommandError(problem)
+            values.append(x)
+        return np.array(values)
 
     def set_points(self, points: list[str], links: list[str]) -> None:
         """The interaction points (task anchors first, then the other links) and the extra gizmo's links."""
@@ -315,11 +349,15 @@ class PushPanel:
         if problem is not None:  # refused at the edge: back to the value the engine has
             k = self.sliders.index(event.target)
             event.target.value = float(self._wrench.get(link, np.zeros(6))[k])
-            self.reject(problem)
+            self.reject(problem, event.client)
             return
-        values = np.array([s.value for s in self.sliders], dtype=float)
+        self._apply(np.array([s.value for s in self.sliders], dtype=float), event.client)
+
+    def _apply(self, values: np.ndarray, client=None) -> None:
+        """The constant wrench of the chosen interaction point (zero: none)."""
+        link = self.point.value
         self._wrench[link] = values
         if np.all(values == 0.0):
-            self.send(C.ClearWrench(f"sliders:{link}"))
+            self.send(C.ClearWrench(f"sliders:{link}", missing_ok=True), client)
         else:
-            self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])))
+            self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])), client)
