@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import json
 import os
 import random
@@ -37,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import msgspec
+import numpy as np
 import viser
 import websockets
 import zstandard
@@ -218,6 +220,25 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
+def cpu_times() -> tuple[int, int, int] | None:
+    """(busy, steal, total) jiffies of all CPUs (/proc/stat): how loaded the host is, by anyone."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:9]]
+    except (OSError, ValueError, IndexError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = fields
+    return user + nice + system + irq + softirq, steal, sum(fields)
+
+
+def host_load(t0, t1) -> dict:
+    """The host's CPU use between two :func:`cpu_times` readings, in percent of all its CPUs' time."""
+    if t0 is None or t1 is None or t1[2] <= t0[2]:
+        return {}
+    total = t1[2] - t0[2]
+    return {"cpu_busy_percent": round(100.0 * (t1[0] - t0[0]) / total, 1),
+            "cpu_steal_percent": round(100.0 * (t1[1] - t0[1]) / total, 1)}
+
+
 def find_loop_pid(app_pid: int) -> int | None:
     """The running loop process among the app's children (named ``srwbc-loop``; a standby is
     ``srwbc-spare``)."""
@@ -363,18 +384,23 @@ def soak(clients: int = 20, minutes: float = 10.0, warmup: float | None = None, 
             loop_pid = find_loop_pid(app.pid)
             time.sleep(0.2)
         rss_start = (read_rss_kb(app.pid), read_rss_kb(loop_pid or -1))
+        cpu0 = cpu_times()
         stats = asyncio.run(_run_clients(f"ws://127.0.0.1:{port}", clients, seconds, warmup, rng, samples, marks, app))
         alive = app.poll() is None
         if alive:  # a new client still gets the page: the server serves
             alive = asyncio.run(_probe(f"ws://127.0.0.1:{port}"))
+        cpu1 = cpu_times()
         loop_pid_end = find_loop_pid(app.pid)
         rss_end = (read_rss_kb(app.pid), read_rss_kb(loop_pid_end or -1))
     finally:
         exit_code = _stop(app)
     text = log.read_text(errors="replace")
-    return _report(clients, seconds, warmup, samples, marks, stats if "stats" in locals() else [], rss_start,
-                   rss_end if "rss_end" in locals() else (None, None), alive if "alive" in locals() else False,
-                   exit_code, loop_pid, loop_pid_end if "loop_pid_end" in locals() else None, text, started)
+    report = _report(clients, seconds, warmup, samples, marks, stats if "stats" in locals() else [], rss_start,
+                     rss_end if "rss_end" in locals() else (None, None), alive if "alive" in locals() else False,
+                     exit_code, loop_pid, loop_pid_end if "loop_pid_end" in locals() else None, text, started)
+    if "cpu1" in locals():
+        report["host"].update(host_load(cpu0, cpu1))
+    return report
 
 
 async def _probe(url: str) -> bool:
@@ -414,9 +440,14 @@ def _report(clients, seconds, warmup, samples, marks, stats, rss_start, rss_end,
     after = [(wall, s) for _now, wall, s in samples if wall >= marks.get("warm", warmup) and "t" in s]
     rtf = lag = None
     if len(after) >= 2:
-        (w0, s0), (w1, s1) = after[0], after[-1]
-        if s1.get("restarts", 0) == s0.get("restarts", 0) and s1["t"] >= s0["t"]:
-            rtf = round((s1["t"] - s0["t"]) / (w1 - w0), 4)
+        (_w0, s0), (_w1, s1) = after[0], after[-1]
+        run = [(w, s["t"]) for w, s in after if s.get("restarts", 0) == s0.get("restarts", 0)]
+        if len(run) >= 2 and all(b[1] >= a[1] for a, b in itertools.pairwise(run)):
+            # the slope of simulated time over the arrival time of the status lines (least squares: the
+            # GUI's varying delay in sending them averages out instead of biasing two end points)
+            w = np.array([x[0] for x in run])
+            t = np.array([x[1] for x in run])
+            rtf = round(float(np.polyfit(w - w[0], t - t[0], 1)[0]), 4)
         lag = int(s1.get("lag_events", 0) - s0.get("lag_events", 0))
     last = samples[-1][2] if samples else {}
     p99 = [s["tick_p99_us"] for _w, s in after if "tick_p99_us" in s]

@@ -279,3 +279,40 @@ def test_serving_beyond_loopback_warns_at_start_and_on_the_page_and_sigterm_stop
         app.send_signal(signal.SIGTERM)
         code = app.wait(60)
     assert code == 0, log.read_text()[-2000:]
+
+
+def test_the_loop_processes_end_when_the_gui_process_is_killed(tmp_path):
+    """kill -9 of the app itself: its loop process and its standby notice (their parent changed) and end
+    within seconds instead of running on (the loop would keep a core busy at real-time priority)."""
+    import os
+    import signal
+    from pathlib import Path
+
+    from srwbc_viz.soak import _descendants, free_port, start_app, wait_http
+
+    port = free_port()
+    app = start_app(port, tmp_path / "app.log")
+    try:
+        wait_http(f"http://127.0.0.1:{port}/", app, 300)
+
+        def named(pid: int) -> str:
+            try:
+                return Path(f"/proc/{pid}/comm").read_text().strip()
+            except OSError:
+                return ""
+
+        children = wait_until(lambda: [p for p in _descendants(app.pid) if named(p) in ("srwbc-loop", "srwbc-spare")]
+                              if {named(p) for p in _descendants(app.pid)} >= {"srwbc-loop", "srwbc-spare"} else None,
+                              "the loop and standby processes", 120)
+    finally:
+        os.kill(app.pid, signal.SIGKILL)
+        app.wait(10)
+
+    def gone(pid: int) -> bool:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split()[2]
+        except OSError:
+            return True
+        return state == "Z"
+
+    wait_until(lambda: all(gone(p) for p in children), "the loop processes ended", 15)

@@ -8,6 +8,7 @@ tick that ends more than one period after its deadline is a *late tick*.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import queue
 import time
@@ -47,6 +48,7 @@ TELEMETRY_PERIOD = 0.01    # [s] of simulated (or, when paused, wall) time betwe
 TIMING_WINDOW = 2000       # ticks in the running median/p99
 WINDOW_STATS_PERIOD = 0.25  # [s] wall time between refreshes of that median/p99
 HIST_BIN_US, HIST_BINS = 5.0, 4000  # whole-run tick-time histogram (0–20 ms)
+PARENT_CHECK_PERIOD = 1.0  # [s] how often the loop checks that the process that started it still runs
 
 
 class TelemetryReady(NamedTuple):
@@ -297,7 +299,12 @@ class Loop:
         sim0 = self.engine.t
         next_publish = 0.0       # in simulated time while running
         next_publish_wall = 0.0  # in wall time while paused
+        parent, checked = mp.parent_process(), time.perf_counter()
         while not runner.quit:
+            if time.perf_counter() - checked > PARENT_CHECK_PERIOD:  # the GUI process was killed: end too
+                checked = time.perf_counter()
+                if parent is not None and not parent.is_alive():
+                    break
             # commands, never blocking
             while True:
                 try:

@@ -97,6 +97,12 @@ def set_process_name(name: str) -> None:
         pass
 
 
+def parent_alive() -> bool:
+    """Whether the process that started this one still runs (True where that cannot be told)."""
+    parent = mp.parent_process()
+    return parent is None or parent.is_alive()
+
+
 def _loop_main(scenario: str, sensing: str, speed: float, commands, replies, standby: bool = False) -> None:
     """The loop process. Imports, builds and warms up the engine at normal priority; a ``standby``
     process then waits for a :class:`Start` (or a Quit request), the others start at once."""
@@ -108,7 +114,13 @@ def _loop_main(scenario: str, sensing: str, speed: float, commands, replies, sta
         restore = None
         if standby:
             replies.put(StandingBy())
-            start = commands.get()
+            start = None
+            while start is None:
+                try:
+                    start = commands.get(timeout=1.0)
+                except queue.Empty:
+                    if not parent_alive():  # the GUI process was killed: not needed any more
+                        return
             if not isinstance(start, Start):  # a Quit request: the standby was not needed
                 return
             set_process_name("srwbc-loop")
