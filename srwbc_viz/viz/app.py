@@ -1,19 +1,39 @@
 """The browser GUI: a viser server showing the realtime simulation and sending it commands.
 
-The GUI process never computes the simulation: the loop runs in its own process
-(:class:`~srwbc_viz.sim.process.SimProcess`); here we read its telemetry and send commands. The page
+The GUI process never computes the simulation: the loop runs in its own process, supervised
+(:class:`~srwbc_viz.sim.supervisor.Supervisor`: restarted in the state it last published when it dies);
+here we read its telemetry and send commands. The page
 is made of small parts over the same server and telemetry frame: the 3D scene (:mod:`.scene`), the
 panels (:mod:`.panels`), the gizmos (:mod:`.gizmos`) and the plots (:mod:`.plots`). Their callbacks only
 send commands; :meth:`App.update` (≥ 30 Hz) reads the newest frame and sets poses and widget values
 inside ``server.atomic()``.
+
+One thread touches viser: its event loop's. viser 1.1.1 is not safe to drive from another thread: its
+message buffer (``viser/infra/_async_message_buffer.py``, ``AsyncMessageBuffer.push``) calls
+``asyncio.Event.set()`` directly in the thread that sets a handle property (besides scheduling the same
+call with ``call_soon_threadsafe``). ``asyncio.Event`` is not thread-safe: ``set()`` iterates the event's
+deque of waiters while, on the loop's thread, each client's message producer adds itself to that deque
+(``await message_event.wait()``). With the update in a thread of its own and 20 clients connected, that
+raised ``RuntimeError: deque mutated during iteration`` in the update thread within a minute and ended the
+server (issue 12). So :meth:`App.update` runs as a task on viser's event loop, every callback is ``async``
+(viser awaits those on its loop; plain functions would run in its thread pool), the widgets are built on
+the loop too, and other threads (tests, notebooks) go through :meth:`App.call`. Every part of an update and
+every callback runs under a :class:`~srwbc_viz.viz.faults.FaultLog`: a failure is logged once, counted and
+shown, and the server keeps serving. Only Ctrl-C or SIGTERM end it.
 """
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
+import ipaddress
 import socket
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import viser
@@ -22,19 +42,44 @@ from srwbc_viz.config import load_robot
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.model import RobotModel
 from srwbc_viz.sim import commands as C
-from srwbc_viz.sim.process import SimProcess
 from srwbc_viz.sim.scenario import list_scenarios
+from srwbc_viz.sim.supervisor import Supervisor
+from srwbc_viz.viz.faults import FaultLog
 from srwbc_viz.viz.gizmos import PUSH_STIFFNESS, Gizmos
 from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels
 from srwbc_viz.viz.plots import Plots
 from srwbc_viz.viz.scene import RobotScene
 
-__all__ = ["PUSH_STIFFNESS", "App", "check_port_free"]
+__all__ = ["PUSH_STIFFNESS", "App", "check_port_free", "exposure_warning", "is_loopback"]
 
 SCENE_HZ = 30.0
-MIN_GAP = 0.005  # [s] at least this long between two scene updates (see App.run)
+MIN_GAP = 0.005  # [s] at least this long between two updates: the event loop serves the callbacks and sends
+                 # the messages in between
+CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
+STALL_AFTER = 10.0  # [s] a client whose connection has taken none of the data waiting for it this long is gone
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (an address or a name) is this machine only (127.0.0.0/8, ::1, localhost)."""
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        pass
+    try:
+        addresses = {info[4][0] for info in socket.getaddrinfo(host, None)}
+    except OSError:
+        return False
+    return bool(addresses) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses)
+
+
+def exposure_warning(host: str, port: int) -> str:
+    """What to say when serving beyond this machine ("" on loopback)."""
+    if is_loopback(host):
+        return ""
+    return (f"served on {host}:{port}: anyone who can reach this port can watch and drive the simulation "
+            "(viser has no access control; see the README, 'Sharing a simulation')")
 
 
 def check_port_free(host: str, port: int) -> None:
@@ -58,13 +103,14 @@ class App:
         sensing: "ideal" or "observer".
 
     Attributes:
-        server, sim: The viser server and the loop process.
+        server, sim: The viser server and the (supervised) loop process.
         controls, tasks, push, plots: The panels. scene, gizmos: The 3D scene and the gizmos of the session.
+        faults: What failed in updates and callbacks (counted, logged once, shown in the status line).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, scenario: str = "free", sensing: str = "ideal"):
         check_port_free(host, port)
-        self.sim = SimProcess(scenario, sensing=sensing)
+        self.sim = Supervisor(scenario, sensing=sensing)
         try:
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         except BaseException:
@@ -75,48 +121,89 @@ class App:
         if actual != port:  # lost a race for the port: say where we really are
             print(f"srwbc-viz: port {port} was taken; serving on port {actual}")
         self.url = f"http://{host}:{actual}"
-        server = self.server
-        server.scene.set_up_direction("+z")
-        server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
-        server.scene.add_light_hemisphere("/light/sky")
+        self.exposure = exposure_warning(host, actual)  # "" on loopback
+        self.faults = FaultLog()
         self._message = ""
         self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._task: concurrent.futures.Future | None = None
+        self._loop = self.server.get_event_loop()
+        self._loop_thread = self._run_on_loop(threading.get_ident)
         self._generation = -1
+        self._session: str | None = None
+        self._senders: dict[int, int] = {}  # request id -> id of the client whose input it was
+        self.refusals: deque[str] = deque(maxlen=100)  # the reasons shown for refused input, newest last
         self._robot_source = None
         self._anchors: tuple[str, ...] | None = None
         self.scene: RobotScene | None = None
         self.gizmos: Gizmos | None = None
         self.tasks: TaskPanels | None = None
+        self._hierarchy = None
         self._since = 0
+        self._stalls: dict[int, tuple[int, float]] = {}  # client id -> (unsent bytes, since when)
         self.scene_updates = 0  # frames drawn (the scene update rate, for benchmarks)
+        self.update_rate = 0.0  # [1/s] of those, over the last second
+        self._rate = (0, time.time())
         self._last = {"panel": 0.0, "plot": 0.0}
+        try:
+            self.call(self._build)
+        except BaseException:
+            self.server.stop()
+            self.sim.close()
+            raise
 
+    # ----------------------------------------------------------------------------- threads
+    def _run_on_loop(self, fn: Callable[..., Any], *args) -> Any:
+        future: concurrent.futures.Future = concurrent.futures.Future()
+
+        def run() -> None:
+            try:
+                future.set_result(fn(*args))
+            except BaseException as exc:
+                future.set_exception(exc)
+
+        self._loop.call_soon_threadsafe(run)
+        return future.result(timeout=CALL_TIMEOUT)
+
+    def call(self, fn: Callable[..., Any], *args) -> Any:
+        """``fn(*args)`` on viser's event loop (the one thread that may touch viser's handles, see the
+        module's docstring); returns its result. From the loop's own thread, a plain call."""
+        if threading.get_ident() == self._loop_thread:
+            return fn(*args)
+        return self._run_on_loop(fn, *args)
+
+    # ----------------------------------------------------------------------------- building
+    def _build(self) -> None:
+        server = self.server
+        server.scene.set_up_direction("+z")
+        server.scene.add_grid("/floor", width=8.0, height=8.0, cell_size=0.5, plane="xy")
+        server.scene.add_light_hemisphere("/light/sky")
         server.gui.configure_theme(control_width="large", dark_mode=False)
         tabs = server.gui.add_tab_group()
         self.tab_control = tabs.add_tab("Simulation")
         self.tab_tasks = tabs.add_tab("Tasks")
         self.tab_push = tabs.add_tab("Push")
         self.tab_plots = tabs.add_tab("Plots")
-        self.guard = EditGuard(self._send)
+        self.guard = EditGuard(self._send, self.faults, self.reject)
         self._scenarios = self._scenario_choices()
         self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(self._scenarios),
-                                     self._scenario_name(), lambda label: self._scenarios.get(label, label))
-        self.push = PushPanel(server, self.tab_push, self._send)
+                                     self._scenario_name(), lambda label: self._scenarios.get(label, label),
+                                     self.exposure)
+        self.push = PushPanel(server, self.tab_push, self.guard)
         self.plots = Plots(server, self.tab_plots)
+        self.guard.listen(self.controls.gizmo_mode.on_update, lambda _event: self._update_gizmo_visibility(),
+                          "gizmo mode")
+        self.guard.listen(self.push.extra_link.on_update, lambda _event: self._update_gizmo_visibility(),
+                          "extra gizmo link")
 
-        @self.controls.gizmo_mode.on_update
-        def _(_event) -> None:
-            self._update_gizmo_visibility()
-
-        @self.push.extra_link.on_update
-        def _(_event) -> None:
-            self._update_gizmo_visibility()
-
-        @server.on_client_connect
-        def _(_client) -> None:
+        def client_connected(_client) -> None:
             self._last["panel"] = 0.0  # refresh the status line soon
 
+        def client_disconnected(client) -> None:
+            if self.gizmos is not None:
+                self.gizmos.drop_client(client.client_id)
+
+        server.on_client_connect(self.faults.callback("client connect", client_connected))
+        server.on_client_disconnect(self.faults.callback("client disconnect", client_disconnected))
         self._rebuild()
 
     # ----------------------------------------------------------------------------- building
@@ -153,13 +240,34 @@ class App:
         self.server.initial_camera.look_at = tuple(target)
         self.server.initial_camera.position = tuple(target + 2.4 * radius * direction)
 
-    def _send(self, cmd: C.Command) -> int:
-        return self.sim.send(cmd)
+    def _send(self, cmd: C.Command, client=None) -> int | None:
+        """Send a command of the page (for the session it was built for); if it is rejected, here or by the
+        loop, the page says why (and ``client``, the page that sent it, gets a notification)."""
+        try:
+            request_id = self.sim.send(cmd, session=self._session)
+        except C.CommandError as exc:
+            self.reject(str(exc), client)
+            return None
+        if client is not None:
+            self._senders[request_id] = client.client_id
+            while len(self._senders) > 200:
+                self._senders.pop(next(iter(self._senders)))
+        return request_id
+
+    def reject(self, reason: str, client=None) -> None:
+        """Show on the page why a command was not applied: under the controls for everyone, and as a
+        notification to ``client`` (the page whose input it was; a viser ClientHandle), where it looks."""
+        self.refusals.append(reason)
+        self._message = f"rejected ({time.strftime('%H:%M:%S')}): {reason}"
+        self._last["panel"] = 0.0  # show it at the next update
+        if client is not None:
+            client.add_notification("Not applied", reason, color="red", auto_close_seconds=8.0)
 
     def _rebuild(self) -> None:
         """(Re)create the scene, gizmos and task panels for the running session."""
         info = self.sim.info
         self._generation = info.generation
+        self._session = info.session
         if self.scene is None or info.robot != self._robot_source or info.anchors != self._anchors:
             if self.scene is not None:
                 self.scene.remove()
@@ -169,12 +277,15 @@ class App:
             self.scene = RobotScene(self.server, self.robot, list(info.anchors))
             self._frame_camera()
             links = list(self.robot.config.description.links)
-            self.gizmos = Gizmos(self.server, info, self.scene, links, self._send)
+            self.gizmos = Gizmos(self.server, info, self.scene, links, self.guard)
             points = [a for a in info.anchors if a in links] + [link for link in links if link not in info.anchors]
             self.push.set_points(points, links)
-        if self.tasks is not None:
-            self.tasks.remove()
-        self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
+        hierarchy = (info.tasks, info.offsets)
+        if self.tasks is None or hierarchy != self._hierarchy:  # (a restart or a reload keeps the same panels)
+            if self.tasks is not None:
+                self.tasks.remove()
+            self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
+            self._hierarchy = hierarchy
         self.plots.reset(info)
         self._since = 0
         self.guard.sync(self.controls.scenario, self._scenario_name())
@@ -186,59 +297,129 @@ class App:
 
     # ------------------------------------------------------------------------------ updating
     def update(self) -> None:
-        """Read the newest telemetry and refresh the scene (and, less often, panels and plots)."""
-        for ack in self.sim.poll():
+        """Read the newest telemetry and refresh the scene (and, less often, panels and plots).
+
+        Runs on viser's event loop (:meth:`call` it from elsewhere). Each part runs under the fault log: one
+        that fails is recorded and the others still run.
+        """
+        run = self.faults.run
+        acks = run("supervision", self.sim.poll) or []
+        for ack in acks:
+            sender = self._senders.pop(ack.request_id, None)
             if not ack.ok:
-                self._message = f"rejected: {ack.reason}"
-        if not self.sim.alive:
-            self.controls.status.content = f"**{self.sim.death_message()}** — restart the app"
+                self.reject(ack.reason, self.server.get_clients().get(sender) if sender is not None else None)
+        if self.sim.telemetry is None:  # the loop process died: restarting, or stopped
+            run("status", self._show_outage)
             return
-        if self.sim.info.generation != self._generation:
+        if self.sim.info.session != self._session:
             with self.server.atomic():
-                self._rebuild()
-        frames, self._since = self.sim.telemetry.since(self._since)
-        self.plots.add(frames)
+                run("rebuild", self._rebuild)
+        got = run("telemetry", self.sim.telemetry.since, self._since)
+        if got is None:
+            return
+        frames, self._since = got
+        run("plots", self.plots.add, frames)
         frame = frames[-1] if frames else self.sim.telemetry.latest()
         if frame is None:
             return
         now = time.time()
         self.scene_updates += 1
+        if now - self._rate[1] >= 1.0:
+            self.update_rate = (self.scene_updates - self._rate[0]) / (now - self._rate[1])
+            self._rate = (self.scene_updates, now)
         with self.server.atomic():
-            self.scene.update(frame)
-            self.gizmos.follow(frame)
+            run("scene", self.scene.update, frame)
+            run("gizmos", self.gizmos.follow, frame)
             if now - self._last["panel"] >= 1.0 / PANEL_HZ:
                 self._last["panel"] = now
-                self.controls.show(frame, self._message)
-                self.tasks.show(frame)
+                run("stalled clients", self._drop_stalled_clients)
+                run("drags", self.gizmos.drop_orphans, set(self.server.get_clients()))
+                run("controls", self.controls.show, frame, self._notices(), self._status_extra())
+                run("tasks", self.tasks.show, frame)
             if now - self._last["plot"] >= 1.0 / PLOT_HZ and self.plots.ready:
                 self._last["plot"] = now
-                self.plots.show()
+                run("plots", self.plots.show)
+
+    def _drop_stalled_clients(self) -> None:
+        """Close the connections that stopped taking data (their drags end with them).
+
+        A network that vanishes sends no close and no reset. The websocket keepalive (a ping every 20 s)
+        would notice, but its ping waits behind the data already queued for that client, and with the
+        GUI streaming to it the queue is full within seconds: the ping never leaves, and the connection
+        (with a held drag's spring) would stay until TCP gives up, ~15 min. So: a connection whose unsent
+        data has not shrunk for STALL_AFTER seconds is aborted; viser then ends the client's drags and
+        forgets it. viser 1.1.1 has no public handle on a client's connection, hence the defensive reach
+        into its websocket server (if that changes, the keepalive and TCP remain).
+        """
+        connections = getattr(getattr(self.server, "_websock_server", None), "_live_connections", None)
+        if not isinstance(connections, dict):
+            return
+        now = time.monotonic()
+        seen = {}
+        for client_id, connection in list(connections.items()):
+            transport = getattr(connection, "transport", None)
+            if transport is None or transport.is_closing():
+                continue
+            queued = transport.get_write_buffer_size()
+            last = self._stalls.get(client_id)
+            if queued == 0 or last is None or queued < last[0]:
+                seen[client_id] = (queued, now)
+                continue
+            seen[client_id] = last
+            if now - last[1] >= STALL_AFTER:
+                print(f"srwbc-viz: client {client_id} took no data for {now - last[1]:.0f} s; closing its "
+                      "connection", flush=True)
+                if self.gizmos is not None:
+                    self.gizmos.drop_client(client_id)
+                transport.abort()
+        self._stalls = seen
+
+    def _notices(self) -> str:
+        """The messages under the controls: the last restart, the last rejection, the last GUI failure."""
+        return "  \n".join(text for text in (self.sim.notice, self._message, self.faults.summary()) if text)
+
+    def _status_extra(self) -> str:
+        """The end of the status line: the GUI's update rate, and what went wrong so far, if anything."""
+        extra = f" · GUI {self.update_rate:.0f} updates/s"
+        extra += f" · restarts {self.sim.restarts}" if self.sim.restarts else ""
+        return extra + (f" · GUI errors {self.faults.count}" if self.faults.count else "")
+
+    def _show_outage(self) -> None:
+        """No loop process runs: say why, and (when the supervisor gave up) offer a Reset."""
+        now = time.time()
+        if now - self._last["panel"] >= 1.0 / PANEL_HZ:
+            self._last["panel"] = now
+            self.controls.show_outage(self.sim.state, self.sim.notice, self._notices())
 
     # ------------------------------------------------------------------------------ running
-    def run(self) -> None:
-        """Update until :meth:`stop` (or Ctrl-C)."""
+    async def _update_forever(self) -> None:
+        """:meth:`update` at SCENE_HZ on viser's event loop until :meth:`stop`."""
         period = 1.0 / SCENE_HZ
         due = time.perf_counter()
         while not self._stop.is_set():
             try:
                 self.update()
-            except SrwbcError as exc:
-                self._message = str(exc)
-            # Fixed-rate deadlines (the wait's overshoot does not accumulate). viser sends nothing
-            # while any thread is inside server.atomic(), so after an update that overran its slot
-            # the loop still pauses MIN_GAP: the callbacks' messages (a widget reset by "Clear
-            # wrench", say) go out between updates instead of waiting for a quiet moment.
+            except Exception as exc:  # (update guards its parts; this is for a bug between them)
+                self.faults.record("update", exc)
+            # Fixed-rate deadlines (the wait's overshoot does not accumulate); after an update that
+            # overran its slot the loop still yields MIN_GAP to the callbacks and the message producers.
             due += period
             now = time.perf_counter()
             if due < now + MIN_GAP:
                 due = now + MIN_GAP
-            self._stop.wait(due - now)
+            await asyncio.sleep(due - now)
 
     def start(self) -> App:
-        """Run the update loop in a background thread (for tests and notebooks)."""
-        self._thread = threading.Thread(target=self.run, name="srwbc-gui-update", daemon=True)
-        self._thread.start()
+        """Start updating (on viser's event loop) and return at once (for tests and notebooks)."""
+        if self._task is None:
+            self._task = asyncio.run_coroutine_threadsafe(self._update_forever(), self._loop)
         return self
+
+    def run(self) -> None:
+        """Update until :meth:`request_stop` (or Ctrl-C, raised here)."""
+        self.start()
+        while not self._stop.wait(0.25):
+            pass
 
     def request_stop(self) -> None:
         """Ask :meth:`run` to return (safe from a signal handler)."""
@@ -246,7 +427,10 @@ class App:
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
+        if self._task is not None:
+            try:
+                self._task.result(timeout=5)
+            except (concurrent.futures.TimeoutError, concurrent.futures.CancelledError):
+                self._task.cancel()
         self.server.stop()
         self.sim.close()

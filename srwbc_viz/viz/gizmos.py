@@ -2,7 +2,11 @@
 
 * Push gizmos sit at every task anchor that is a link, plus one at a link picked in the Push tab:
   dragging one applies a spring wrench pulling that point towards the gizmo (like MuJoCo's viewer
-  perturbation); releasing it (or the browser disconnecting mid-drag: viser ends the drag) removes it.
+  perturbation); releasing it removes it. So does the dragging client going away in any way: a closed
+  page or a dropped connection (viser ends its drags when it notices the disconnect, and :meth:`Gizmos.drop_client`
+  runs on disconnect too), and :meth:`Gizmos.drop_orphans` sweeps drags of clients no longer connected.
+  A scenario switch or a restart of the loop starts a new engine without springs; a drag still held then
+  pulls again with its next move, and its release is sent as "remove if there" (``missing_ok``).
 * Target gizmos sit at every task anchor's target: dragging one sets the target of each task on that
   anchor, converted by the task itself (``Task.reference_from_pose``).
 """
@@ -16,7 +20,7 @@ import viser.transforms as vtf
 from srwbc_viz.control import Task
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import SessionInfo
-from srwbc_viz.viz.panels import Send
+from srwbc_viz.viz.panels import EditGuard
 from srwbc_viz.viz.scene import RobotScene, rotmat_to_wxyz
 
 __all__ = ["PUSH_DAMPING", "PUSH_GIZMO_SCALE", "PUSH_STIFFNESS", "Gizmos"]
@@ -32,15 +36,17 @@ class Gizmos:
 
     Args:
         server: The viser server. info: The session. scene: Its robot scene (link poses for the extra
-        gizmo). links: Links that can be pushed. send: Where commands go.
+        gizmo). links: Links that can be pushed. guard: Wires the callbacks and sends the commands.
     """
 
     def __init__(self, server: viser.ViserServer, info: SessionInfo, scene: RobotScene, links: list[str],
-                 send: Send):
-        self.server, self.info, self.scene, self.send = server, info, scene, send
+                 guard: EditGuard):
+        self.server, self.info, self.scene, self.guard = server, info, scene, guard
+        self.send = guard.send
         self.tasks = [Task.from_spec(spec) for spec in info.tasks]
         self.extra_link = "(none)"
         self.dragging: set[str] = set()
+        self.owners: dict[str, int] = {}  # drag key -> id of the client dragging
         self._push: dict[str, viser.TransformControlsHandle] = {}
         for anchor in info.anchors:
             if anchor in links:
@@ -61,19 +67,19 @@ class Gizmos:
                                                          disable_rotations=True, depth_test=False, line_width=3.0)
         wrench_id = f"drag:{name}"
 
-        @gizmo.on_update
-        def _(event) -> None:
+        def dragged(event) -> None:
             target = link if link is not None else self.extra_link
             if target == "(none)":
                 return
             if event.phase == "end":
-                self.dragging.discard(wrench_id)
-                self.send(C.ClearWrench(wrench_id))
+                self._release(wrench_id)
                 return
             self.dragging.add(wrench_id)
+            self.owners[wrench_id] = event.client_id
             self.send(C.SpringWrench(wrench_id, target, target=tuple(float(x) for x in gizmo.position),
-                                     stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING))
+                                     stiffness=PUSH_STIFFNESS, damping=PUSH_DAMPING), event.client)
 
+        self.guard.listen(gizmo.on_update, dragged, "push gizmo")
         return gizmo
 
     def _make_target(self, anchor: str):
@@ -81,20 +87,38 @@ class Gizmos:
         key = f"target:{anchor}"
         tasks = [t for t in self.tasks if t.anchor == anchor]
 
-        @gizmo.on_update
-        def _(event) -> None:
+        def dragged(event) -> None:
             if event.phase == "end":
-                self.dragging.discard(key)
+                self._release(key)
                 return
             self.dragging.add(key)
+            self.owners[key] = event.client_id
             position = np.asarray(gizmo.position, dtype=float)
             rotation = vtf.SO3(np.asarray(gizmo.wxyz, dtype=float)).as_matrix()
             for task in tasks:
                 reference = task.reference_from_pose(position, rotation)
                 if reference is not None:
-                    self.send(C.SetTarget(task.name, _tuples(reference)))
+                    self.send(C.SetTarget(task.name, _tuples(reference)), event.client)
 
+        self.guard.listen(gizmo.on_update, dragged, "target gizmo")
         return gizmo
+
+    def _release(self, key: str) -> None:
+        """A drag ended: a push drag's spring goes (if the engine still has it)."""
+        self.dragging.discard(key)
+        self.owners.pop(key, None)
+        if key.startswith("drag:"):
+            self.send(C.ClearWrench(key, missing_ok=True))
+
+    def drop_client(self, client_id: int) -> None:
+        """End every drag of a client that went away."""
+        for key in [k for k, owner in self.owners.items() if owner == client_id]:
+            self._release(key)
+
+    def drop_orphans(self, connected) -> None:
+        """End every drag whose client is no longer among ``connected`` (client ids)."""
+        for key in [k for k, owner in self.owners.items() if owner not in connected]:
+            self._release(key)
 
     def set_visibility(self, mode: str, extra_link: str) -> None:
         """Show the push gizmos (mode "push"), the target gizmos ("targets") or none ("off")."""

@@ -17,8 +17,9 @@ import viser
 from srwbc_viz.control import Task
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import STATUS_DIVERGED, STATUS_PAUSED, TRANSITION_CODES, SessionInfo
+from srwbc_viz.viz.faults import FaultLog
 
-__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels"]
+__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels", "out_of_range"]
 
 EDIT_HOLD = 1.0         # [s] a widget a person just edited is not overwritten by the engine's value
 FORCE_RANGE = 200.0     # [N] wrench sliders
@@ -26,31 +27,73 @@ TORQUE_RANGE = 50.0     # [N m]
 TRANSITIONS = tuple(TRANSITION_CODES)
 GIZMO_MODES = ("push: drag to apply a spring force", "move targets", "off")
 
-Send = Callable[[C.Command], object]
+Send = Callable[..., object]  # send(command, client=None): the client (a viser ClientHandle) is told if it fails
+
+
+def out_of_range(handle, value) -> str | None:
+    """Why ``value`` is not one a numeric widget (slider, number field) can hold: not a finite number, or
+    outside the widget's [min, max]; None if it is fine (or the widget is not numeric). The page's own
+    fields let a person type anything (``nan``, ``1e300``); the server gets it as typed."""
+    low, high = getattr(handle, "min", None), getattr(handle, "max", None)
+    if low is None or high is None or isinstance(value, bool | str):
+        return None
+    label = getattr(handle, "label", "value")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return f"{label}: expected a number, got {value!r}"
+    if not math.isfinite(x):
+        return f"{label}: {x!r} is not a finite number; nothing was changed"
+    if not low <= x <= high:
+        return f"{label}: {x:g} is outside the field's range [{low:g}, {high:g}]; nothing was changed"
+    return None
 
 
 class EditGuard:
-    """Sends a command when a person edits a widget, and keeps the engine's value from overwriting the
-    widget for EDIT_HOLD seconds after that (their command is on its way; resetting the widget to the
-    engine's older value meanwhile would make it flicker back)."""
+    """Wires the widgets' callbacks: every one runs on viser's event loop (``async``, see
+    :mod:`srwbc_viz.viz.app`) under the GUI's fault log, and a command goes out only when a *person*
+    changed a widget.
 
-    def __init__(self, send: Send):
+    A widget a person just edited is not overwritten by the engine's value for EDIT_HOLD seconds (their
+    command is on its way; resetting the widget to the engine's older value meanwhile would make it
+    flicker back).
+    """
+
+    def __init__(self, send: Send, faults: FaultLog, reject: Callable[..., None]):
         self.send = send
+        self.faults = faults
+        self.reject = reject
         self._edited: dict[int, float] = {}  # id(widget) -> when a person last edited it
+
+    def listen(self, register: Callable, fn: Callable[[object], None], part: str = "callback") -> None:
+        """Register ``fn(event)`` with viser (``register`` is e.g. ``button.on_click``) to run on viser's
+        event loop, its failures recorded in the fault log under ``part``."""
+        register(self.faults.callback(part, fn))
 
     def on_edit(self, handle, make_command: Callable[[object], C.Command]) -> None:
         """Send ``make_command(value)`` when a *person* changes ``handle`` (app-side syncs have no
-        client). Async, so it runs on viser's event loop right after viser stored the person's value —
-        a thread-pool callback could read ``handle.value`` only after :meth:`sync` had reset it to the
-        engine's older value, and drop the edit."""
+        client). On viser's event loop right after viser stored the person's value — a thread-pool
+        callback could read ``handle.value`` only after :meth:`sync` had reset it to the engine's older
+        value, and drop the edit."""
 
-        async def callback(event) -> None:
+        def callback(event) -> None:
             if event.client is None:
                 return
+            problem = out_of_range(handle, handle.value)
+            if problem is not None:  # refused at the edge: the next sync shows the engine's value again
+                self._edited.pop(id(handle), None)
+                self.reject(problem, event.client)
+                return
             self._edited[id(handle)] = time.monotonic()
-            self.send(make_command(handle.value))
+            try:
+                cmd = make_command(handle.value)
+            except C.CommandError as exc:
+                self._edited.pop(id(handle), None)
+                self.reject(str(exc), event.client)
+                return
+            self.send(cmd, event.client)
 
-        handle.on_update(callback)
+        self.listen(handle.on_update, callback, "widget")
 
     def sync(self, handle, value) -> None:
         """Show the engine's value, unless a person edited the widget in the last EDIT_HOLD seconds."""
@@ -59,15 +102,16 @@ class EditGuard:
 
 
 class ControlPanel:
-    """Tab *Simulation*: status line, divergence alert, run buttons, speed, scenario, transition mode,
-    null-space compliance, gizmo mode, messages."""
+    """Tab *Simulation*: a warning when served beyond this machine, status line, divergence alert, run
+    buttons, speed, scenario, transition mode, null-space compliance, gizmo mode, messages."""
 
     def __init__(self, server: viser.ViserServer, tab, guard: EditGuard, scenarios: tuple[str, ...],
-                 scenario: str, resolve: Callable[[str], str] = lambda label: label):
+                 scenario: str, resolve: Callable[[str], str] = lambda label: label, exposure: str = ""):
         gui = server.gui
         self.server = server
         self.guard = guard
         with tab:
+            self.exposure = gui.add_markdown(f"⚠️ **Open to the network** — {exposure}", visible=bool(exposure))
             self.status = gui.add_markdown("starting…")
             self.alert = gui.add_markdown("", visible=False)
             self.alert_reset = gui.add_button("Reset after divergence", color="red", visible=False)
@@ -79,38 +123,54 @@ class ControlPanel:
             self.gizmo_mode = gui.add_dropdown("Gizmos", GIZMO_MODES, initial_value=GIZMO_MODES[0])
             self.messages = gui.add_markdown("")
 
-        @buttons.on_click
-        def _(event) -> None:
+        def run_button(event) -> None:
             value = event.target.value
-            guard.send({"Pause": C.Pause(), "Play": C.Resume(), "Step": C.SingleStep(1), "Reset": C.Reset()}[value])
+            guard.send({"Pause": C.Pause(), "Play": C.Resume(), "Step": C.SingleStep(1), "Reset": C.Reset()}[value],
+                       event.client)
 
-        @self.alert_reset.on_click
-        def _(_event) -> None:
-            guard.send(C.Reset())
-            guard.send(C.Resume())
+        def reset_after_divergence(event) -> None:
+            guard.send(C.Reset(), event.client)
+            guard.send(C.Resume(), event.client)
+
+        guard.listen(buttons.on_click, run_button, "run buttons")
+        guard.listen(self.alert_reset.on_click, reset_after_divergence, "reset button")
 
         guard.on_edit(self.speed, lambda v: C.SetSpeed(float(v)))
         guard.on_edit(self.scenario, lambda v: C.LoadScenario(resolve(v)))
         guard.on_edit(self.transition, lambda v: C.SetTransition(v))
         guard.on_edit(self.nsc, lambda v: C.SetNullSpaceCompliance(bool(v)))
 
+    def show_outage(self, state: str, notice: str, message: str) -> None:
+        """No simulation runs (``state`` "restarting" or "stopped"): the status line and the alert say
+        why; when stopped, the alert's button starts the scenario again."""
+        clients = len(self.server.get_clients())
+        self.status.content = f"**{state}** · {notice} · clients {clients}"
+        self.alert.content = f"⚠️ **The simulation process died** — {notice}"
+        self.alert.visible = True
+        self.alert_reset.visible = state == "stopped"
+        self.alert_reset.label = "Reset: start the scenario again"
+        self.messages.content = message
+
     @property
     def mode(self) -> str:
         """"push", "targets" or "off"."""
         return ("push", "targets", "off")[GIZMO_MODES.index(self.gizmo_mode.value)]
 
-    def show(self, frame: np.ndarray, message: str) -> None:
+    def show(self, frame: np.ndarray, message: str, status_extra: str = "") -> None:
+        """Show a telemetry frame; ``message`` goes under the controls, ``status_extra`` (e.g. the GUI's
+        error count) at the end of the status line."""
         status = int(frame["status"])
         state = {STATUS_PAUSED: "paused", STATUS_DIVERGED: "diverged"}.get(status, "running")
         clients = len(self.server.get_clients())
         self.status.content = (
             f"**{state}** · t = {frame['t']:.2f} s · realtime factor {frame['rtf']:.2f} · "
             f"controller {frame['ctrl_us']:.0f} µs/step · tick p99 {frame['tick_p99_us']:.0f} µs · "
-            f"lag events {int(frame['lag_events'])} · clients {clients}")
+            f"lag events {int(frame['lag_events'])} · clients {clients}{status_extra}")
         paused_by = frame["message"].decode()
         self.alert.content = f"⚠️ **The simulation paused itself** — {paused_by}" if paused_by else ""
         self.alert.visible = bool(paused_by)
         self.alert_reset.visible = status == STATUS_DIVERGED
+        self.alert_reset.label = "Reset after divergence"
         self.messages.content = message
         self.guard.sync(self.transition, TRANSITIONS[int(frame["transition"])])
         self.guard.sync(self.nsc, bool(frame["nsc"]))
@@ -193,11 +253,12 @@ class TaskPanels:
 
 
 class PushPanel:
-    """Tab *Push*: a constant wrench (world axes) at an interaction point, set with six sliders."""
+    """Tab *Push*: a constant wrench (world axes) at an interaction point, set with six sliders or typed."""
 
-    def __init__(self, server: viser.ViserServer, tab, send: Send):
+    def __init__(self, server: viser.ViserServer, tab, guard: EditGuard):
         gui = server.gui
-        self.send = send
+        self.send = guard.send
+        self.reject = guard.reject
         self._wrench: dict[str, np.ndarray] = {}  # per interaction point: the slider values set there
         with tab:
             gui.add_markdown("Drag a gizmo (Gizmos: push) to pull a point with a spring; "
@@ -207,30 +268,63 @@ class PushPanel:
                             for label in ("Fx [N]", "Fy [N]", "Fz [N]")]
             self.sliders += [gui.add_slider(label, min=-TORQUE_RANGE, max=TORQUE_RANGE, step=0.5, initial_value=0.0)
                              for label in ("Tx [N m]", "Ty [N m]", "Tz [N m]")]
+            self.typed = gui.add_text("Typed wrench", initial_value="0 0 0 0 0 0",
+                                      hint="Fx Fy Fz [N] Tx Ty Tz [N m], world axes, at the interaction point")
+            apply_typed = gui.add_button("Apply typed wrench")
             clear = gui.add_button("Clear wrench")
             clear_all = gui.add_button("Clear all wrenches")
             self.extra_link = gui.add_dropdown("Extra push gizmo at link", ("(none)",), initial_value="(none)")
         for slider in self.sliders:
-            slider.on_update(self._on_slider)
+            guard.listen(slider.on_update, self._on_slider, "wrench slider")
 
-        @self.point.on_update
-        def _(event) -> None:
+        def point_changed(event) -> None:
             if event.client is None:
                 return
             for slider, v in zip(self.sliders, self._wrench.get(self.point.value, np.zeros(6)), strict=True):
                 slider.value = float(v)  # a server-side assignment: the slider callback ignores it
 
-        @clear.on_click
-        def _(_event) -> None:
+        def clear_wrench(event) -> None:
             link = self.point.value
             self._wrench.pop(link, None)
             self._zero_sliders()
-            self.send(C.ClearWrench(f"sliders:{link}"))
+            self.send(C.ClearWrench(f"sliders:{link}", missing_ok=True), event.client)
 
-        @clear_all.on_click
-        def _(_event) -> None:
+        def clear_all_wrenches(event) -> None:
             self.reset()
-            self.send(C.ClearWrench(None))
+            self.send(C.ClearWrench(None), event.client)
+
+        def apply_typed_wrench(event) -> None:
+            try:
+                values = self.parse_wrench(self.typed.value)
+            except C.CommandError as exc:
+                self.reject(f"typed wrench: {exc}", event.client)
+                return
+            self._apply(values, event.client)
+            for slider, v in zip(self.sliders, values, strict=True):
+                slider.value = float(v)
+
+        guard.listen(self.point.on_update, point_changed, "interaction point")
+        guard.listen(clear.on_click, clear_wrench, "clear wrench")
+        guard.listen(apply_typed.on_click, apply_typed_wrench, "typed wrench")
+        guard.listen(clear_all.on_click, clear_all_wrenches, "clear all wrenches")
+
+    def parse_wrench(self, text: str) -> np.ndarray:
+        """Six numbers (spaces or commas between them) within the sliders' ranges, or CommandError saying
+        what is wrong (anything typed reaches the server as typed: ``nan``, ``-inf``, ``1e300``)."""
+        tokens = str(text).replace(",", " ").split()
+        if len(tokens) != 6:
+            raise C.CommandError(f"expected 6 numbers (Fx Fy Fz Tx Ty Tz), got {len(tokens)}: {text!r}")
+        values = []
+        for token, slider in zip(tokens, self.sliders, strict=True):
+            try:
+                x = float(token)
+            except ValueError:
+                raise C.CommandError(f"{slider.label}: {token!r} is not a number; nothing was changed") from None
+            problem = out_of_range(slider, x)
+            if problem is not None:
+                raise C.CommandError(problem)
+            values.append(x)
+        return np.array(values)
 
     def set_points(self, points: list[str], links: list[str]) -> None:
         """The interaction points (task anchors first, then the other links) and the extra gizmo's links."""
@@ -251,9 +345,19 @@ class PushPanel:
         if event.client is None:  # set by the app (clear, point switch), not by a person
             return
         link = self.point.value
-        values = np.array([s.value for s in self.sliders], dtype=float)
+        problem = out_of_range(event.target, event.target.value)
+        if problem is not None:  # refused at the edge: back to the value the engine has
+            k = self.sliders.index(event.target)
+            event.target.value = float(self._wrench.get(link, np.zeros(6))[k])
+            self.reject(problem, event.client)
+            return
+        self._apply(np.array([s.value for s in self.sliders], dtype=float), event.client)
+
+    def _apply(self, values: np.ndarray, client=None) -> None:
+        """The constant wrench of the chosen interaction point (zero: none)."""
+        link = self.point.value
         self._wrench[link] = values
         if np.all(values == 0.0):
-            self.send(C.ClearWrench(f"sliders:{link}"))
+            self.send(C.ClearWrench(f"sliders:{link}", missing_ok=True), client)
         else:
-            self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])))
+            self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])), client)
