@@ -382,6 +382,26 @@ class Controller:
         """The numerical, rate-limited d/dt J̄^# of the last step (n, Σm) (a copy)."""
         return self.workspace.Jsh_dot.copy()
 
+    def adopt_state(self, other: Controller) -> None:
+        """Take the step-to-step state of another controller of the same model and hierarchy: its workspace
+        (warm starts, the history of the numerical d/dt J̄^#, the last step's results) and the time of its
+        last step, so that the next step computes what ``other``'s would (a ghost robot joining mid-run).
+        The schedule, references and parameters are the caller's to set."""
+        if other.n != self.n or other.task_names != self.task_names:
+            raise SrwbcError("adopt_state needs a controller of the same model and hierarchy")
+        for f in kernel.LAYOUT:
+            if not f.bound:
+                getattr(self.workspace, f.name)[...] = getattr(other.workspace, f.name)
+        self._t_prev = other._t_prev
+        self._dq_last = other._dq_last.copy()
+
+    def singular_directions(self, task: str | int) -> np.ndarray:
+        """Uᵢ of the last step's decomposition (8) of a level, (mᵢ, mᵢ): column k is the task-space
+        direction of σᵢ,ₖ (in the order of the reported σ; columns beyond the level's rank are not
+        meaningful). 1/σᵢ,ₖ² is the mass or inertia the level reflects along it."""
+        s = self.hierarchy.block(self.index(task))
+        return self.workspace.Ublk[s, s].copy()
+
     def task_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """(J, J̇) stacked over levels (Σm, n) at the last step (copies)."""
         return self.workspace.J.copy(), self.workspace.Jdot.copy()

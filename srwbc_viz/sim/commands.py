@@ -31,6 +31,7 @@ __all__ = [
     "ClearWrench",
     "Command",
     "CommandError",
+    "GetSessionLog",
     "GetStats",
     "LoadScenario",
     "Pause",
@@ -43,6 +44,7 @@ __all__ = [
     "SetActivationWidth",
     "SetEnabled",
     "SetGains",
+    "SetGhost",
     "SetNullSpaceCompliance",
     "SetSpeed",
     "SetTarget",
@@ -421,6 +423,28 @@ class LoadScenario(Command):
 
     def validate(self) -> None:
         check_name(self.scenario, "scenario")
+
+
+@dataclass(frozen=True)
+class SetGhost(Command):
+    """The ghost: a second robot stepped in lockstep with the same scenario, references and pushes, in
+    another transition mode (on: from the main robot's state now). Not part of the session's log."""
+
+    on: bool
+    transition: str = "hard"
+    loop_level = True
+
+    def validate(self) -> None:
+        check_flag(self.on, "ghost on")
+        check_parameter(CONTROLLER_PARAMETERS, "transition", self.transition)
+
+
+@dataclass(frozen=True)
+class GetSessionLog(Command):
+    """Ask the loop for the running session's log: every command its engine applied since the session
+    started, with the control step it was applied before (answered with a SessionLog message)."""
+
+    loop_level = True
 
 
 @dataclass(frozen=True)

@@ -123,6 +123,8 @@ class Snapshot:
         anchor_pos, anchor_rot: (A, 3), (A, 3, 3) their poses at q.
         target_pos, target_rot: Their target poses (each task on an anchor sets what its reference fixes).
         transition, null_space_compliance: The controller's modes.
+        directions: (r, 3, 3) per level of three task coordinates, its singular directions Uᵢ in task space
+            (columns, in the order of σ; the reflected-mass ellipsoids); zeros for the other levels.
     """
 
     t: float
@@ -141,6 +143,7 @@ class Snapshot:
     target_rot: np.ndarray
     transition: str
     null_space_compliance: bool
+    directions: np.ndarray | None = None
 
 
 @nb.njit(cache=True, nogil=True)
@@ -529,7 +532,42 @@ class Engine:
             if ref is not None:
                 target_pos[k], target_rot[k] = task.target_pose(ref.position, target_pos[k], target_rot[k])
         sched = ctrl.schedule
+        directions = np.zeros((len(ctrl.tasks), 3, 3))
+        for i, task in enumerate(ctrl.tasks):
+            if task.dim == 3:
+                directions[i] = ctrl.singular_directions(i)
         return Snapshot(self.t, q, dq, self.tau_rate, self.last, sched.enabled.copy(),
                         sched.max_reflected_inertia.copy(), sched.activation_width_ratio.copy(),
                         np.array([name in self.targets for name in ctrl.task_names]), self.anchors, pos, rot,
-                        target_pos, target_rot, ctrl.params.transition, ctrl.params.null_space_compliance)
+                        target_pos, target_rot, ctrl.params.transition, ctrl.params.null_space_compliance,
+                        directions)
+
+    def follow(self, other: Engine) -> None:
+        """Take the state of another engine of the same scenario (the ghost joining the main robot): time,
+        joint state, each task's settings and target, null-space compliance, wrenches and springs, pending
+        events, the admittance state. Keeps this engine's transition mode. CommandError if ``other``
+        diverged or runs another hierarchy."""
+        if other.diverged:
+            raise C.CommandError(f"the main robot diverged ({other.diverged})")
+        if other.controller.task_names != self.controller.task_names or other.n != self.n:
+            raise C.CommandError("the ghost runs another scenario than the main robot")
+        octrl, sched = other.controller, other.controller.schedule
+        q, dq = other.world.state()
+        state = C.RestoreState(
+            t=float(other.t), q=tuple(map(float, q)), dq=tuple(map(float, dq)),
+            enabled=tuple(bool(x) for x in sched.enabled),
+            max_reflected_inertia=tuple(map(float, sched.max_reflected_inertia)),
+            activation_width_ratio=tuple(map(float, sched.activation_width_ratio)),
+            transition=self.controller.params.transition,
+            null_space_compliance=bool(octrl.params.null_space_compliance), targets=(), speed=1.0, paused=False)
+        self.restore(state)
+        self.targets = {name: np.array(value, copy=True) for name, value in other.targets.items()}
+        self.wrenches = dict(other.wrenches)
+        self.springs = dict(other.springs)
+        self._events = list(other._events)
+        self.q_adm, self.v_adm = other.q_adm.copy(), other.v_adm.copy()
+        self.controller.adopt_state(other.controller)
+        self.tau_prev = None if other.tau_prev is None else other.tau_prev.copy()
+        self.tau_rate = other.tau_rate
+        self._tau_applied = other._tau_applied.copy()
+        self._had_wrenches = True

@@ -33,7 +33,8 @@ from srwbc_viz.sim.telemetry import (
 if TYPE_CHECKING:
     from srwbc_viz.sim.engine import Engine
 
-__all__ = ["MAX_SYNC_MISALIGN", "Loop", "Runner", "Stats", "TelemetryReady", "make_engine", "raise_priority",
+__all__ = ["MAX_SYNC_MISALIGN", "Loop", "Runner", "SessionLog", "Stats", "TelemetryReady", "make_engine",
+           "raise_priority", "session_info",
            "warm_up_outside_fifo"]
 
 MAX_SYNC_MISALIGN = 0.05   # [s] behind wall time by more than this: re-sync and count a lag event
@@ -48,6 +49,7 @@ TELEMETRY_PERIOD = 0.01    # [s] of simulated (or, when paused, wall) time betwe
 TIMING_WINDOW = 2000       # ticks in the running median/p99
 WINDOW_STATS_PERIOD = 0.25  # [s] wall time between refreshes of that median/p99
 HIST_BIN_US, HIST_BINS = 5.0, 4000  # whole-run tick-time histogram (0–20 ms)
+MAX_LOG = 1_000_000        # commands a session's log keeps (a drag sends ~30 a second: hours of it)
 PARENT_CHECK_PERIOD = 1.0  # [s] how often the loop checks that the process that started it still runs
 
 
@@ -57,6 +59,26 @@ class TelemetryReady(NamedTuple):
     name: str
     layout: TelemetryLayout
     info: SessionInfo
+
+
+class SessionLog(NamedTuple):
+    """Loop → parent: the running session's log (see :class:`Runner`), asked for by request ``request_id``.
+
+    Attributes:
+        name, scenario, sensing: What the session runs (as asked for, its file, the sensing).
+        steps: Control steps made since it started.
+        commands: (step, command) of each command its engine applied, before control step ``step``.
+        complete: False if the log outgrew MAX_LOG (the session then cannot be rerun from it).
+    """
+
+    request_id: int
+    session: str
+    name: str
+    scenario: str
+    sensing: str
+    steps: int
+    commands: tuple
+    complete: bool
 
 
 class Stats(NamedTuple):
@@ -74,6 +96,14 @@ class Runner:
     makes one control step when the simulation runs (or a single step is pending). The loop process wraps
     it with pacing and telemetry (:class:`Loop`); tests drive it directly.
 
+    The *session log* holds every command the engine applied since the session started (the scenario's
+    start, a reset, a restored state), with the number of control steps made before it: the engine is
+    deterministic, so the scenario and its log rerun the session exactly (:mod:`srwbc_viz.sim.recording`).
+
+    The *ghost* (:class:`~srwbc_viz.sim.commands.SetGhost`) is a second engine of the same scenario in
+    another transition mode: it joins in the main robot's state, takes every engine command the main
+    robot takes (but its transition mode), and steps with it.
+
     Args:
         make_engine: Builds the engine of a scenario (name or path); SrwbcError if there is none.
         scenario: The scenario to start with. speed: Realtime factor target.
@@ -90,6 +120,54 @@ class Runner:
         self.restarted = False  # simulated time jumped (reset, new scenario, restore): re-sync the clock
         self.new_session = False  # a new scenario: new telemetry
         self.quit = False
+        self.steps = 0  # control steps since the session started
+        self.log: list[tuple[int, C.Command]] = []
+        self.log_complete = True
+        self.ghost: Engine | None = None
+        self.ghost_transition = "hard"
+        self.ghost_message = ""
+
+    def _start_log(self, first: C.Command | None = None) -> None:
+        self.steps = 0
+        self.log = [(0, first)] if first is not None else []
+        self.log_complete = True
+
+    def _log(self, cmd: C.Command) -> None:
+        if len(self.log) < MAX_LOG:
+            self.log.append((self.steps, cmd))
+        else:
+            self.log_complete = False
+
+    def session_log(self, request_id: int, session: str, sensing: str) -> SessionLog:
+        return SessionLog(request_id, session, self.scenario_name, str(self.engine.scenario.source), sensing,
+                          self.steps, tuple(self.log), self.log_complete)
+
+    # ---- the ghost
+    def _ghost_on(self, transition: str) -> None:
+        engine = self.engine
+        if engine.diverged:
+            raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+        ghost = self.ghost
+        if ghost is None or ghost.scenario is not engine.scenario:
+            from srwbc_viz.sim.engine import Engine
+
+            ghost = Engine(engine.scenario, sensing=engine.sensing)
+        ghost.apply(C.SetTransition(transition))
+        ghost.follow(engine)
+        self.ghost, self.ghost_transition, self.ghost_message = ghost, transition, ""
+
+    def _mirror(self, cmd: C.Command) -> None:
+        """An engine command the main robot took, to the ghost (what it refuses, it goes without)."""
+        ghost = self.ghost
+        if ghost is None or isinstance(cmd, C.SetTransition):
+            return
+        try:
+            if isinstance(cmd, C.RestoreState | C.Reset):
+                ghost.follow(self.engine)
+            else:
+                ghost.apply(cmd)
+        except C.CommandError as exc:
+            self.ghost_message = f"the ghost did not take {type(cmd).__name__}: {exc}"
 
     def handle(self, cmd: C.Command) -> None:
         """Apply one command (GetStats is the loop's); CommandError if it is not allowed now."""
@@ -122,6 +200,10 @@ class Runner:
             self.message = ""
             self.pending_steps = 0
             self.restarted = self.new_session = True
+            self._start_log()
+            if self.ghost is not None:
+                self.ghost = None
+                self._ghost_on(self.ghost_transition)
         elif isinstance(cmd, C.RestoreState):
             engine.apply(cmd)
             self.speed = float(cmd.speed)
@@ -129,7 +211,15 @@ class Runner:
             self.pending_steps = 0
             self.message = ""
             self.restarted = True
-        elif cmd.loop_level:  # GetStats, ResetStats: answered by the Loop
+            self._start_log(cmd)
+            self._mirror(cmd)
+        elif isinstance(cmd, C.SetGhost):
+            if cmd.on:
+                self._ghost_on(cmd.transition)
+            else:
+                self.ghost = None
+                self.ghost_message = ""
+        elif cmd.loop_level:  # GetStats, ResetStats, GetSessionLog: answered by the Loop
             pass
         else:
             engine.apply(cmd)
@@ -137,6 +227,10 @@ class Runner:
                 self.message = ""
                 self.pending_steps = 0
                 self.restarted = True
+                self._start_log()
+            else:
+                self._log(cmd)
+            self._mirror(cmd)
 
     @property
     def stepping(self) -> bool:
@@ -150,6 +244,12 @@ class Runner:
             return False
         engine = self.engine
         engine.step()
+        self.steps += 1
+        ghost = self.ghost
+        if ghost is not None and not ghost.diverged:
+            ghost.step()
+            if ghost.diverged:
+                self.ghost_message = f"the ghost diverged: {ghost.diverged}"
         if self.pending_steps > 0:
             self.pending_steps -= 1
         if engine.diverged:
@@ -164,6 +264,14 @@ class Runner:
         if self.engine.diverged:
             return STATUS_DIVERGED
         return STATUS_PAUSED if self.paused else STATUS_RUNNING
+
+
+def session_info(engine: Engine, name: str, session: str) -> SessionInfo:
+    """What a reader of the telemetry of ``engine``'s session needs to know about it."""
+    ctrl = engine.controller
+    return SessionInfo(name, str(engine.scenario.robot.source), tuple(t.spec for t in ctrl.tasks),
+                       tuple(int(o) for o in ctrl.offsets), tuple(engine.robot.joint_names), engine.anchors,
+                       str(engine.scenario.source), session=session)
 
 
 def make_engine(sensing: str) -> Callable[[str], Engine]:
@@ -235,11 +343,7 @@ class Loop:
         engine = self.engine
         self.layout = TelemetryLayout.of(engine)
         self.telemetry = Telemetry(self.layout, create=True)
-        ctrl = engine.controller
-        info = SessionInfo(self.runner.scenario_name, str(engine.scenario.robot.source),
-                           tuple(t.spec for t in ctrl.tasks), tuple(int(o) for o in ctrl.offsets),
-                           tuple(engine.robot.joint_names), engine.anchors, str(engine.scenario.source),
-                           session=self.telemetry.name)
+        info = session_info(engine, self.runner.scenario_name, self.telemetry.name)
         self.replies.put(TelemetryReady(self.telemetry.name, self.layout, info))
         if old is not None:
             old.close(unlink=True)
@@ -260,6 +364,9 @@ class Loop:
                                      f"running: {self.runner.scenario_name}); nothing was applied")
             if isinstance(cmd, C.GetStats):
                 self.replies.put(Stats(request.id, self.stats()))
+                return
+            if isinstance(cmd, C.GetSessionLog):
+                self.replies.put(self.runner.session_log(request.id, self.telemetry.name, self.engine.sensing))
                 return
             self.runner.handle(cmd)
             if isinstance(cmd, C.ResetStats):
@@ -286,7 +393,8 @@ class Loop:
         timing = {"tick_us": self.tick_times[-1] if self.tick_times else 0.0, "median": self._window_stats[0],
                   "p99": self._window_stats[1], "rtf": rtf, "lag_events": self.lag_events,
                   "late_ticks": self.late_ticks, "ticks": self.ticks}
-        pack(self.telemetry.begin(), self.engine.snapshot(), status, self.speed, timing, self.runner.message)
+        pack(self.telemetry.begin(), self.engine.snapshot(), status, self.speed, timing, self.runner.message,
+             ghost=self.runner.ghost, ghost_message=self.runner.ghost_message)
         self.telemetry.commit()
 
     @property

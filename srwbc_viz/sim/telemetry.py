@@ -18,7 +18,8 @@ import numpy as np
 from srwbc_viz.control import TaskSpec
 from srwbc_viz.sim.commands import MAX_WRENCHES
 
-__all__ = ["MAX_WRENCHES", "RING_SLOTS", "STATUS_DIVERGED", "STATUS_PAUSED", "STATUS_RUNNING", "TRANSITION_CODES",
+__all__ = ["GHOST_DIVERGED", "GHOST_OFF", "GHOST_ON", "MAX_WRENCHES",
+           "RING_SLOTS", "STATUS_DIVERGED", "STATUS_PAUSED", "STATUS_RUNNING", "TRANSITION_CODES",
            "SessionInfo", "Telemetry", "TelemetryLayout", "pack", "restore_state"]
 
 RING_SLOTS = 1024          # frames of history (≈ 10 s at 100 Hz)
@@ -87,7 +88,10 @@ class TelemetryLayout:
             ("wrench_torque", "f8", (w, 3)), ("wrench_id", "S32", w),
             ("ctrl_us", "f8"), ("tick_us", "f8"), ("tick_median_us", "f8"), ("tick_p99_us", "f8"),
             ("rtf", "f8"), ("lag_events", "i8"), ("late_ticks", "i8"), ("transition", "i8"), ("nsc", "i8"),
-            ("message", "S240"),
+            ("message", "S240"), ("dirs", "f8", (r, 3, 3)),
+            ("ghost", "i8"), ("ghost_transition", "i8"), ("ghost_q", "f8", n), ("ghost_tau_rate", "f8"),
+            ("ghost_err_norm", "f8", r), ("ghost_act_mean", "f8", r), ("ghost_act", "f8", m),
+            ("ghost_message", "S240"),
         ])
 
     @classmethod
@@ -96,8 +100,19 @@ class TelemetryLayout:
         return cls(engine.n, ctrl.msum, len(ctrl.tasks), len(engine.anchors))
 
 
-def pack(rec: np.ndarray, snap, status: int, speed: float, timing: dict, message: str = "") -> None:
-    """Write a :class:`~srwbc_viz.sim.engine.Snapshot` and the loop's status and timing into a record."""
+GHOST_OFF, GHOST_ON, GHOST_DIVERGED = 0, 1, 2
+
+
+def _level_stats(rec: np.ndarray, d, prefix: str = "") -> None:
+    off = d.offsets
+    rec[prefix + "err_norm"] = np.sqrt(np.add.reduceat(d.error * d.error, off[:-1]))
+    rec[prefix + "act_mean"] = np.add.reduceat(d.activation, off[:-1]) / np.diff(off)
+
+
+def pack(rec: np.ndarray, snap, status: int, speed: float, timing: dict, message: str = "", ghost=None,
+         ghost_message: str = "") -> None:
+    """Write a :class:`~srwbc_viz.sim.engine.Snapshot`, the loop's status and timing, and the ghost's state
+    (an :class:`~srwbc_viz.sim.engine.Engine`, or None) into a record."""
     rec["t"] = snap.t
     rec["wall"] = time.time()
     rec["status"] = status
@@ -118,9 +133,7 @@ def pack(rec: np.ndarray, snap, status: int, speed: float, timing: dict, message
         rec["width"] = d.width
         rec["refl_max"] = np.minimum(d.reflected_inertia_max, 1e30)
         rec["refl_limit"] = d.reflected_inertia_limit
-        off = d.offsets
-        rec["err_norm"] = np.sqrt(np.add.reduceat(d.error * d.error, off[:-1]))
-        rec["act_mean"] = np.add.reduceat(d.activation, off[:-1]) / np.diff(off)
+        _level_stats(rec, d)
         rec["ctrl_us"] = last.controller_us
         active = np.zeros(MAX_WRENCHES, dtype="i8")
         for k, (wid, p, f, tq) in enumerate(last.wrenches[:MAX_WRENCHES]):
@@ -148,6 +161,19 @@ def pack(rec: np.ndarray, snap, status: int, speed: float, timing: dict, message
     rec["transition"] = TRANSITION_CODES[snap.transition]
     rec["nsc"] = int(snap.null_space_compliance)
     rec["message"] = message.encode()[:240]
+    if snap.directions is not None:
+        rec["dirs"] = snap.directions
+    rec["ghost_message"] = ghost_message.encode()[:240]
+    if ghost is None:
+        rec["ghost"] = GHOST_OFF
+        return
+    rec["ghost"] = GHOST_DIVERGED if ghost.diverged else GHOST_ON
+    rec["ghost_transition"] = TRANSITION_CODES[ghost.controller.params.transition]
+    rec["ghost_q"] = ghost.world.state()[0]
+    rec["ghost_tau_rate"] = ghost.tau_rate
+    if ghost.last is not None:
+        _level_stats(rec, ghost.last.diagnostics, "ghost_")
+        rec["ghost_act"] = ghost.last.diagnostics.activation
 
 
 class Telemetry:
