@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from srwbc_viz.sim.commands import CommandError
 from srwbc_viz.sim.engine import Engine
 from srwbc_viz.sim.scenario import Scenario
 
@@ -96,9 +97,13 @@ def _progress(fraction: float, wall: float, stream) -> None:
 
 def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration: float | None = None,
                  sensing: str = "ideal", progress: bool = True, stream=None, *, figures: bool = True,
-                 save_log: bool = True, save_metrics: bool = True) -> tuple[dict, dict]:
+                 save_log: bool = True, save_metrics: bool = True, steps: int | None = None,
+                 commands: list | None = None) -> tuple[dict, dict]:
     """Run a scenario headless; with ``out_dir``, analyse it and write ``log.npz``, ``metrics.json`` and
     the figures there (each can be left out: a parameter study keeps the metrics, writes them itself).
+
+    ``steps`` (instead of a duration) and ``commands``, (step, command) pairs applied before control step
+    ``step`` as a live session's log holds them, rerun a recorded session (:mod:`srwbc_viz.sim.recording`).
 
     Returns (log arrays, metrics). Stops early, with ``diverged`` set in the metrics, if the
     simulation diverges. ``metrics.json`` is written last and atomically (a complete file or none).
@@ -106,12 +111,26 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
     stream = stream or sys.stderr
     engine = Engine(scenario, sensing=sensing)
     duration = scenario.duration if duration is None else duration
-    steps = round(duration / engine.dt)
+    if steps is None:
+        steps = round(duration / engine.dt)
+    else:
+        duration = steps * engine.dt
+    pending = sorted(commands or [], key=lambda c: c[0])
+    given = 0
     recorder = Recorder(engine, steps)
     ctrl_us = np.zeros(steps)
     wall0 = time.perf_counter()
     last_report = 0.0
+    metrics_notes: list[str] = []
     for k in range(steps):
+        while given < len(pending) and pending[given][0] <= k:
+            try:
+                engine.apply(pending[given][1])
+            except CommandError as exc:
+                metrics_notes.append(f"step {k}: {type(pending[given][1]).__name__} refused: {exc}")
+            given += 1
+        if engine.diverged:
+            break
         engine.step()
         recorder.add()
         ctrl_us[k] = engine.last.controller_us
@@ -139,6 +158,9 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
         "controller_step_us_median": round(float(np.median(ctrl_us[:done])), 1) if done else None,
         "max_tau_rate_upper_body": round(float(log["tau_rate"][1:].max()), 3) if done > 1 else 0.0,
     }
+    if commands is not None:
+        metrics["commands_applied"] = given - len(metrics_notes)
+        metrics["commands_refused"] = metrics_notes
     if out_dir is not None:
         from srwbc_viz import analysis
 
@@ -152,7 +174,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
                 stream.write(f"counterfactual run without {', '.join(scenario.counterfactual_without)}:\n")
             reference, _ = run_scenario(scenario.without_wrenches(scenario.counterfactual_without),
                                         out / "counterfactual", duration=duration, sensing=sensing,
-                                        progress=progress, stream=stream, figures=figures, save_log=save_log)
+                                        progress=progress, stream=stream, figures=figures, save_log=save_log,
+                                        steps=steps if commands is not None else None, commands=commands)
         if done > 1:
             metrics.update(analysis.report(log, out, scenario.name, reference, figures=figures))
         if save_metrics:

@@ -28,7 +28,16 @@ import numpy as np
 
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.sim import commands as C
-from srwbc_viz.sim.loop import Loop, Runner, Stats, TelemetryReady, make_engine, raise_priority, warm_up_outside_fifo
+from srwbc_viz.sim.loop import (
+    Loop,
+    Runner,
+    SessionLog,
+    Stats,
+    TelemetryReady,
+    make_engine,
+    raise_priority,
+    warm_up_outside_fifo,
+)
 from srwbc_viz.sim.telemetry import SessionInfo, Telemetry
 
 RETIRE_AFTER = 2.0  # [s] a replaced telemetry block stays mapped this long (readers in other threads)
@@ -234,7 +243,7 @@ class SimProcess:
                 acks.append(msg)
                 self.acks.append(msg)
                 self._answers[msg.request_id] = msg
-            elif isinstance(msg, Stats):
+            elif isinstance(msg, Stats | SessionLog):
                 self._answers[msg.request_id] = msg
             elif isinstance(msg, Crashed):
                 self.crash = msg.reason
@@ -293,6 +302,10 @@ class SimProcess:
     def stats(self, timeout: float = 10.0) -> dict:
         """Whole-run loop statistics since the last ResetStats."""
         return self._wait(self.send(C.GetStats()), timeout, "GetStats").values
+
+    def session_log(self, timeout: float = 10.0) -> SessionLog:
+        """The running session's log (:class:`~srwbc_viz.sim.loop.SessionLog`)."""
+        return self._wait(self.send(C.GetSessionLog()), timeout, "GetSessionLog")
 
     @property
     def alive(self) -> bool:

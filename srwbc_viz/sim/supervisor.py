@@ -176,6 +176,11 @@ class Supervisor:
             time.sleep(0.02)
         raise SrwbcError(f"no answer to {cmd!r} within {timeout} s")
 
+    def answer(self, request_id: int):
+        """The answer (Ack, Stats, SessionLog) to request ``request_id`` if it came (read by any poll)."""
+        with self._lock:
+            return self.active.answer(request_id) if self.active is not None else None
+
     def stats(self, timeout: float = 10.0) -> dict:
         """Whole-run statistics of the running process."""
         if self.state != RUNNING:

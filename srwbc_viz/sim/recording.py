@@ -1,0 +1,206 @@
+r"""Recordings of live runs: the session's log (every command the engine applied, with the control step it
+was applied before) and the telemetry frames the page showed, in one ``.npz`` file.
+
+The engine is deterministic (same code, same inputs, the same floating-point operations in the same order),
+so the scenario and the log rerun the session headless exactly (:func:`rerun`): ``srwbc-viz export`` writes
+the ``log.npz`` and ``metrics.json`` of a headless run from it (:func:`export`), and ``srwbc-viz replay``
+serves its frames with a timeline (:mod:`srwbc_viz.viz.timeline`). A recording holds its session's log from
+the session's start (the scenario's start, a reset, a restored state), so that it can be rerun; the frames
+kept are those of the part recorded.
+
+File layout: ``frames`` (the telemetry frames, a structured array) and ``meta`` (JSON: format, scenario
+file and the SHA-256 of it and its robot file, sensing, telemetry layout, control period, the steps the
+session made, the commands as ``[step, type, fields]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from srwbc_viz.errors import SrwbcError
+from srwbc_viz.sim import commands as C
+from srwbc_viz.sim.telemetry import TelemetryLayout
+
+__all__ = ["FORMAT", "Recording", "command_from_json", "command_to_json", "export", "rerun"]
+
+FORMAT = "srwbc-viz recording 1"
+
+
+def command_to_json(cmd: C.Command) -> list:
+    """[type name, fields] of a command (tuples become lists)."""
+    return [type(cmd).__name__, json.loads(json.dumps(dataclasses.asdict(cmd)))]
+
+
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
+
+
+def command_from_json(item) -> C.Command:
+    """The command of :func:`command_to_json` (engine commands only)."""
+    name, fields = item
+    cls = getattr(C, name, None)
+    if not (isinstance(cls, type) and issubclass(cls, C.Command)) or cls.loop_level:
+        raise SrwbcError(f"a recording holds a command of unknown type {name!r}")
+    return cls(**{k: _tuples(v) for k, v in fields.items()})
+
+
+def file_digest(path: str | Path) -> str:
+    """SHA-256 of a file's bytes ("" if it cannot be read)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+@dataclass
+class Recording:
+    """A recorded session.
+
+    Attributes:
+        scenario: The scenario (or robot) file it ran. sensing: "ideal" or "observer". name: The scenario
+            as it was asked for (a shipped name such as "sim1", or the path).
+        layout: The telemetry layout of ``frames``. dt: The control period [s].
+        steps: Control steps the session made from its start to the end of the recording.
+        commands: (step, command): applied before control step ``step`` (0: before the first).
+        frames: The telemetry frames recorded, in order.
+        digests: SHA-256 of the scenario file and of its robot file when recorded.
+    """
+
+    scenario: str
+    sensing: str
+    layout: TelemetryLayout
+    dt: float
+    steps: int
+    commands: list[tuple[int, C.Command]] = field(default_factory=list)
+    frames: np.ndarray | None = None
+    digests: dict[str, str] = field(default_factory=dict)
+    name: str = ""
+
+    @property
+    def duration(self) -> float:
+        """Simulated time the frames span [s]."""
+        if self.frames is None or len(self.frames) < 2:
+            return 0.0
+        return float(self.frames["t"][-1] - self.frames["t"][0])
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"format": FORMAT, "scenario": self.scenario, "name": self.name, "sensing": self.sensing,
+                "dt": self.dt, "steps": self.steps, "layout": dataclasses.asdict(self.layout), "digests": self.digests,
+                "commands": [[step, *command_to_json(cmd)] for step, cmd in self.commands]}
+        frames = self.frames if self.frames is not None else np.zeros(0, dtype=self.layout.dtype())
+        tmp = path.with_name(path.name + ".part.npz")
+        np.savez_compressed(tmp, frames=frames, meta=np.array(json.dumps(meta)))
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Recording:
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                frames = data["frames"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise SrwbcError(f"{path}: not a recording of srwbc-viz ({exc})") from None
+        if meta.get("format") != FORMAT:
+            raise SrwbcError(f"{path}: recording format {meta.get('format')!r}; this version reads {FORMAT!r}")
+        layout = TelemetryLayout(**meta["layout"])
+        if frames.dtype != layout.dtype():
+            raise SrwbcError(f"{path}: its frames were written by another version of srwbc-viz")
+        commands = [(int(step), command_from_json([name, fields])) for step, name, fields in meta["commands"]]
+        return cls(meta["scenario"], meta["sensing"], layout, float(meta["dt"]), int(meta["steps"]), commands,
+                   frames, dict(meta.get("digests", {})), str(meta.get("name") or meta["scenario"]))
+
+    def changed_files(self) -> list[str]:
+        """The scenario or robot files that differ from when this was recorded (a rerun may then differ)."""
+        return [name for name, digest in self.digests.items() if digest and file_digest(name) != digest]
+
+
+def digests_of(scenario) -> dict[str, str]:
+    """The digests a recording of a loaded scenario stores (scenario file, robot file)."""
+    files = {str(scenario.source), str(scenario.robot.source)}
+    return {name: file_digest(name) for name in sorted(files)}
+
+
+def from_session(log, frames: list[np.ndarray] | np.ndarray, layout: TelemetryLayout, dt: float) -> Recording:
+    """A recording of a session's log (:class:`~srwbc_viz.sim.loop.SessionLog`) and the frames of it that
+    were read (frames published before the session started, e.g. before a reset, are left out)."""
+    from srwbc_viz.sim.scenario import load_scenario
+
+    if not log.complete:
+        raise SrwbcError("the session's log outgrew its limit: it cannot be rerun (reset to start a new one)")
+    kept = list(frames)
+    for k in range(len(kept) - 1, 0, -1):  # the last jump back in time is the session's start
+        if kept[k]["t"] < kept[k - 1]["t"] - 1e-12:
+            kept = kept[k:]
+            break
+    end = _session_t0(log) + log.steps * dt
+    kept = [f for f in kept if float(f["t"]) <= end + 1e-9]
+    array = np.array(kept, dtype=layout.dtype()) if kept else np.zeros(0, dtype=layout.dtype())
+    return Recording(log.scenario, log.sensing, layout, dt, int(log.steps), list(log.commands), array,
+                     digests_of(load_scenario(log.scenario)), log.name)
+
+
+def _session_t0(log) -> float:
+    """Simulated time at the session's start: a restored state's time, else 0."""
+    if log.commands and isinstance(log.commands[0][1], C.RestoreState) and log.commands[0][0] == 0:
+        return float(log.commands[0][1].t)
+    return 0.0
+
+
+def rerun(recording: Recording, steps: int | None = None, on_step=None):
+    """The recording's session rerun headless: its scenario from the start, each command applied before its
+    step, ``steps`` control steps (default: all the session made). ``on_step(engine)`` runs after each step.
+    Returns the engine (stopped early if it diverged)."""
+    from srwbc_viz.sim.engine import Engine
+    from srwbc_viz.sim.scenario import load_scenario
+
+    engine = Engine(load_scenario(recording.scenario), sensing=recording.sensing)
+    pending = sorted(recording.commands, key=lambda c: c[0])
+    k = 0
+    total = recording.steps if steps is None else steps
+    for step in range(total):
+        while k < len(pending) and pending[k][0] <= step:
+            try:
+                engine.apply(pending[k][1])
+            except C.CommandError:
+                pass  # (the live engine took it; it can only fail here if the files changed)
+            k += 1
+        if engine.diverged:
+            break
+        engine.step()
+        if on_step is not None:
+            on_step(engine)
+    return engine
+
+
+def export(recording: Recording, out: str | Path, figures: bool = True, progress: bool = False) -> tuple[dict, dict]:
+    """Rerun a recording headless and write ``log.npz`` and ``metrics.json`` (and the figures) into ``out``,
+    as ``srwbc-viz run`` does for a scenario, so that :mod:`srwbc_viz.analysis` reads a live run like any
+    other. Returns (log, metrics). SrwbcError if the scenario or robot file changed since."""
+    from srwbc_viz.sim.headless import run_scenario
+    from srwbc_viz.sim.scenario import load_scenario
+
+    changed = recording.changed_files()
+    if changed:
+        raise SrwbcError(f"changed since the recording: {', '.join(changed)} (a rerun would differ)")
+    log, metrics = run_scenario(load_scenario(recording.scenario), out, sensing=recording.sensing,
+                                progress=progress, figures=figures, steps=recording.steps,
+                                commands=recording.commands)
+    metrics["recording"] = {"scenario": recording.scenario, "steps": recording.steps,
+                            "commands": len(recording.commands), "frames": 0 if recording.frames is None
+                            else len(recording.frames)}
+    from srwbc_viz.sim.headless import write_json_atomically
+
+    write_json_atomically(Path(out) / "metrics.json", metrics)
+    return log, metrics
