@@ -169,16 +169,17 @@ def format_table(result: dict) -> str:
             lines += [f"    {k:32s} {v:8.1f} µs" for k, v in value.items()]
         else:
             lines.append(f"  {key:34s} {value:8.1f} µs")
-    for key in ("loop_realtime", "headless_speedup", "headless_cpu_steal_percent"):
+    for key in ("loop_realtime", "loop_realtime_ghost", "headless_speedup", "headless_cpu_steal_percent"):
         if key in result:
             lines.append(f"{key}: {result[key]}")
     return "\n".join(lines)
 
 
-def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
+def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0, ghost: str | None = None) -> dict:
     """``seconds`` of the realtime loop in its own process (free scenario) with a telemetry consumer
     attached in this process reading every frame like the GUI does; meanwhile a task is disabled and
-    enabled again and a wrench applied and removed, so the loop also runs its fading paths."""
+    enabled again and a wrench applied and removed, so the loop also runs its fading paths. ``ghost``: with
+    the ghost robot on in this transition mode (two engines stepped per tick)."""
     from srwbc_viz.sim import commands as C
     from srwbc_viz.sim.process import SimProcess
 
@@ -186,6 +187,11 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
               (0.55, C.ApplyWrench("bench", "right_tcp", (0.0, 0.0, 40.0))), (0.75, C.ClearWrench("bench"))]
     with SimProcess("free") as sp:
         time.sleep(2.0)  # warm up
+        if ghost is not None:
+            ack = sp.request(C.SetGhost(True, ghost))
+            if not ack.ok:
+                raise RuntimeError(f"the ghost did not start: {ack.reason}")
+            time.sleep(1.0)
         sp.send(C.ResetStats())
         steal = StealMeter()
         start = time.perf_counter()
@@ -200,6 +206,8 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0) -> dict:
         result = sp.stats()
         result["cpu_steal_percent"] = steal.percent()
     result["consumer_frames_per_s"] = round(frames / seconds, 1)
+    if ghost is not None:
+        result["ghost"] = ghost
     return result
 
 

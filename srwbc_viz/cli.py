@@ -1,4 +1,5 @@
-"""Command line: ``srwbc-viz serve | run | compare | sweep | sweep-report | init | check | bench | soak``."""
+"""Command line: ``srwbc-viz serve | replay | export | run | compare | sweep | sweep-report | init | check | bench |
+soak``."""
 
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ def _bench(args: argparse.Namespace) -> int:
     result = bench.bench_controller(steps=args.steps)
     if args.loop_seconds > 0:
         result["loop_realtime"] = bench.bench_loop(seconds=args.loop_seconds)
+    if args.ghost_seconds > 0:
+        result["loop_realtime_ghost"] = bench.bench_loop(seconds=args.ghost_seconds, ghost="hard")
     if args.headless_seconds > 0:
         steal = bench.StealMeter()
         result["headless_speedup"] = bench.bench_headless(sim_seconds=args.headless_seconds)
@@ -52,7 +55,8 @@ def _serve(args: argparse.Namespace) -> int:
         raise SrwbcError("give --robot or --scenario, not both")
     scenario = args.robot or args.scenario or "free"
     _checked_scenario(scenario)
-    app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing)
+    app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing,
+              record_dir=args.record_dir)
     signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
     print(f"srwbc-viz: serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)", flush=True)
     if app.exposure:
@@ -64,6 +68,35 @@ def _serve(args: argparse.Namespace) -> int:
     finally:
         app.stop()
     return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    import signal
+
+    from srwbc_viz.viz.app import App
+
+    app = App(host=args.host, port=args.port, replay=args.file)
+    signal.signal(signal.SIGTERM, lambda *_: app.request_stop())
+    src = app.sim
+    print(f"srwbc-viz: replaying {args.file} ({src.duration:.1f} s) on {app.url}  (Ctrl-C to stop)", flush=True)
+    try:
+        app.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from srwbc_viz.sim.recording import Recording, export
+
+    recording = Recording.load(args.file)
+    _log, metrics = export(recording, args.out, figures=not args.no_figures, progress=not args.quiet)
+    print(json.dumps(metrics, indent=2))
+    print(f"wrote {args.out}/log.npz, {args.out}/metrics.json (the recording's session rerun headless: "
+          f"{recording.steps} steps, {len(recording.commands)} commands)", file=sys.stderr)
+    return 1 if metrics["diverged"] else 0
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -194,7 +227,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robot", default=None, help="a robot.toml (e.g. written by `srwbc-viz init`): free play with "
                    "its default hierarchy")
     s.add_argument("--sensing", choices=("ideal", "observer"), default="ideal", help="external force sensing")
+    s.add_argument("--record-dir", default="recordings",
+                   help="where the page's Record button writes recordings (default: ./recordings)")
     s.set_defaults(func=_serve)
+    p = sub.add_parser("replay", help="serve a recording (the page's Record button) with a timeline")
+    p.add_argument("file", help="a recording (.npz)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.set_defaults(func=_replay)
+    e = sub.add_parser("export", help="rerun a recording headless: log.npz and metrics.json as srwbc-viz run")
+    e.add_argument("file", help="a recording (.npz)")
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--no-figures", action="store_true", help="only the log and the metrics")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=_export)
     r = sub.add_parser("run", help="run a scenario headless, as fast as possible; write log and metrics")
     r.add_argument("scenario", help="scenario name in static_config/scenarios (e.g. free, sim1, sim2) or a .toml path")
     r.add_argument("--out", required=True, help="output directory")
@@ -281,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")
     b.add_argument("--loop-seconds", type=float, default=60.0,
                    help="seconds of the realtime loop with a telemetry consumer (default 60; 0: skip)")
+    b.add_argument("--ghost-seconds", type=float, default=30.0,
+                   help="seconds of the same with the ghost robot on, in hard truncation (default 30; 0: skip)")
     b.add_argument("--headless-seconds", type=float, default=5.0,
                    help="simulated seconds of the headless speed run (default 5; 0: skip)")
     b.set_defaults(func=_bench)

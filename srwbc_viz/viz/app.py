@@ -44,11 +44,14 @@ from srwbc_viz.model import RobotModel
 from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.scenario import list_scenarios
 from srwbc_viz.sim.supervisor import Supervisor
+from srwbc_viz.sim.telemetry import GHOST_OFF
+from srwbc_viz.viz.ellipsoids import SCALE_NOTE, ReflectedMassEllipsoids, drawn_levels
 from srwbc_viz.viz.faults import FaultLog
 from srwbc_viz.viz.gizmos import PUSH_STIFFNESS, Gizmos
-from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels
+from srwbc_viz.viz.panels import ControlPanel, EditGuard, PushPanel, TaskPanels, ViewPanel
 from srwbc_viz.viz.plots import Plots
-from srwbc_viz.viz.scene import RobotScene
+from srwbc_viz.viz.scene import RobotBody, RobotScene
+from srwbc_viz.viz.timeline import RECORD_DIR, Recorder, ReplaySource, TimelinePanel
 
 __all__ = ["PUSH_STIFFNESS", "App", "check_port_free", "exposure_warning", "is_loopback"]
 
@@ -59,6 +62,7 @@ CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
 STALL_AFTER = 10.0  # [s] a client whose connection has taken none of the data waiting for it this long is gone
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
+GHOST_TINT, GHOST_OPACITY = (110, 160, 255), 0.3
 
 
 def is_loopback(host: str) -> bool:
@@ -101,16 +105,28 @@ class App:
         host, port: Where to serve (the default binds 127.0.0.1 only).
         scenario: Scenario to start with.
         sensing: "ideal" or "observer".
+        record_dir: Where the Record button writes recordings.
+        replay: A recording's file to show with a timeline instead of a live simulation.
 
     Attributes:
-        server, sim: The viser server and the (supervised) loop process.
-        controls, tasks, push, plots: The panels. scene, gizmos: The 3D scene and the gizmos of the session.
+        server, sim: The viser server and the (supervised) loop process (in a replay: the ReplaySource).
+        controls, tasks, push, view, plots: The panels. scene, gizmos: The 3D scene and the gizmos of the
+            session. ellipsoids, ghost: The reflected-mass ellipsoids and the ghost robot's body.
+        recorder: The Record button's recorder (None in a replay). timeline: The replay's panel (or None).
         faults: What failed in updates and callbacks (counted, logged once, shown in the status line).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080, scenario: str = "free", sensing: str = "ideal"):
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, scenario: str = "free", sensing: str = "ideal",
+                 record_dir: str | Path = RECORD_DIR, replay: str | Path | None = None):
         check_port_free(host, port)
-        self.sim = Supervisor(scenario, sensing=sensing)
+        self.replay_path = str(replay) if replay is not None else None
+        if replay is not None:
+            from srwbc_viz.sim.recording import Recording
+
+            self.sim = ReplaySource(Recording.load(replay))
+        else:
+            self.sim = Supervisor(scenario, sensing=sensing)
+        self.record_dir = Path(record_dir)
         try:
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         except BaseException:
@@ -135,6 +151,11 @@ class App:
         self._robot_source = None
         self._anchors: tuple[str, ...] | None = None
         self.scene: RobotScene | None = None
+        self.ghost: RobotBody | None = None
+        self.ellipsoids: ReflectedMassEllipsoids | None = None
+        self.recorder: Recorder | None = None
+        self.timeline: TimelinePanel | None = None
+        self._plots_for = None
         self.gizmos: Gizmos | None = None
         self.tasks: TaskPanels | None = None
         self._hierarchy = None
@@ -179,11 +200,20 @@ class App:
         server.scene.add_light_hemisphere("/light/sky")
         server.gui.configure_theme(control_width="large", dark_mode=False)
         tabs = server.gui.add_tab_group()
+        replay = isinstance(self.sim, ReplaySource)
         self.tab_control = tabs.add_tab("Simulation")
+        self.tab_replay = tabs.add_tab("Replay") if replay else None
         self.tab_tasks = tabs.add_tab("Tasks")
         self.tab_push = tabs.add_tab("Push")
+        self.tab_view = tabs.add_tab("View")
         self.tab_plots = tabs.add_tab("Plots")
         self.guard = EditGuard(self._send, self.faults, self.reject)
+        if replay:
+            self.timeline = TimelinePanel(server, self.tab_replay, self.guard, self.sim, self.replay_path or "")
+        else:
+            self.recorder = Recorder(self.sim, self.record_dir)
+        self.view = ViewPanel(server, self.tab_view, self.guard, SCALE_NOTE, self._record, live=not replay)
+        self.view.on_levels = self._ellipsoid_visibility
         self._scenarios = self._scenario_choices()
         self.controls = ControlPanel(server, self.tab_control, self.guard, tuple(self._scenarios),
                                      self._scenario_name(), lambda label: self._scenarios.get(label, label),
@@ -272,9 +302,12 @@ class App:
             if self.scene is not None:
                 self.scene.remove()
                 self.gizmos.remove()
+                self.ghost.remove()
             self.robot = RobotModel(load_robot(info.robot))
             self._robot_source, self._anchors = info.robot, info.anchors
             self.scene = RobotScene(self.server, self.robot, list(info.anchors))
+            self.ghost = RobotBody(self.server, self.robot, "/ghost", tint=GHOST_TINT, opacity=GHOST_OPACITY)
+            self.ghost.visible = False
             self._frame_camera()
             links = list(self.robot.config.description.links)
             self.gizmos = Gizmos(self.server, info, self.scene, links, self.guard)
@@ -284,9 +317,18 @@ class App:
         if self.tasks is None or hierarchy != self._hierarchy:  # (a restart or a reload keeps the same panels)
             if self.tasks is not None:
                 self.tasks.remove()
+                self.ellipsoids.remove()
             self.tasks = TaskPanels(self.server, self.tab_tasks, self.guard, info, self.sim.telemetry.latest())
+            levels = drawn_levels(info)
+            self.ellipsoids = ReflectedMassEllipsoids(self.server, levels)
+            self.view.set_levels([level.name for level in levels])
+            self._ellipsoid_visibility()
             self._hierarchy = hierarchy
-        self.plots.reset(info)
+        if (info.tasks, info.offsets, info.scenario) != self._plots_for:
+            self.plots.reset(info)
+            self._plots_for = (info.tasks, info.offsets, info.scenario)
+        else:  # the same session's kind (a restarted loop, a replay's seek): the same plots, no old samples
+            self.plots.clear()
         self._since = 0
         self.guard.sync(self.controls.scenario, self._scenario_name())
         self._update_gizmo_visibility()
@@ -319,6 +361,11 @@ class App:
             return
         frames, self._since = got
         run("plots", self.plots.add, frames)
+        if self.recorder is not None:
+            run("recorder", self.recorder.add, frames, self._session)
+            run("recording", self.recorder.poll)
+            if self.view.recording and not self.recorder.recording:  # it stopped by itself (the session ended)
+                self.view.recording_stopped()
         frame = frames[-1] if frames else self.sim.telemetry.latest()
         if frame is None:
             return
@@ -329,6 +376,8 @@ class App:
             self._rate = (self.scene_updates, now)
         with self.server.atomic():
             run("scene", self.scene.update, frame)
+            run("ellipsoids", self.ellipsoids.update, frame, self.sim.info.offsets)
+            run("ghost", self._show_ghost, frame)
             run("gizmos", self.gizmos.follow, frame)
             if now - self._last["panel"] >= 1.0 / PANEL_HZ:
                 self._last["panel"] = now
@@ -336,9 +385,35 @@ class App:
                 run("drags", self.gizmos.drop_orphans, set(self.server.get_clients()))
                 run("controls", self.controls.show, frame, self._notices(), self._status_extra())
                 run("tasks", self.tasks.show, frame)
+                run("view", self.view.show, frame, self.recorder.status if self.recorder is not None else "")
+                if self.timeline is not None:
+                    run("timeline", self.timeline.show)
             if now - self._last["plot"] >= 1.0 / PLOT_HZ and self.plots.ready:
                 self._last["plot"] = now
                 run("plots", self.plots.show)
+
+    def _show_ghost(self, frame: np.ndarray) -> None:
+        on = int(frame["ghost"]) != GHOST_OFF
+        self.ghost.visible = on
+        if on:
+            self.ghost.pose(frame["ghost_q"])
+
+    def _ellipsoid_visibility(self) -> None:
+        if self.ellipsoids is not None:
+            self.ellipsoids.shown = bool(self.view.ellipsoids.value)
+            visible = self.view.visible_levels()
+            if len(visible) == len(self.ellipsoids.levels):
+                self.ellipsoids.visible = visible
+
+    def _record(self, on: bool) -> None:
+        """The Record button: start keeping frames, or stop and save (the file is written when the loop's
+        log comes, see :class:`~srwbc_viz.viz.timeline.Recorder`)."""
+        if self.recorder is None:
+            return
+        if on:
+            self.recorder.start()
+        else:
+            self.recorder.stop()
 
     def _drop_stalled_clients(self) -> None:
         """Close the connections that stopped taking data (their drags end with them).
@@ -381,6 +456,8 @@ class App:
     def _status_extra(self) -> str:
         """The end of the status line: the GUI's update rate, and what went wrong so far, if anything."""
         extra = f" · GUI {self.update_rate:.0f} updates/s"
+        main, ghost = self.plots.max_tau_rate()
+        extra += f" · max ‖dτ/dt‖ (10 s) {main:.4g} N m/s" + (f", ghost {ghost:.4g} N m/s" if ghost is not None else "")
         extra += f" · restarts {self.sim.restarts}" if self.sim.restarts else ""
         return extra + (f" · GUI errors {self.faults.count}" if self.faults.count else "")
 

@@ -19,7 +19,8 @@ from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.telemetry import STATUS_DIVERGED, STATUS_PAUSED, TRANSITION_CODES, SessionInfo
 from srwbc_viz.viz.faults import FaultLog
 
-__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels", "out_of_range"]
+__all__ = ["FORCE_RANGE", "TORQUE_RANGE", "ControlPanel", "EditGuard", "PushPanel", "TaskPanels", "ViewPanel",
+           "out_of_range"]
 
 EDIT_HOLD = 1.0         # [s] a widget a person just edited is not overwritten by the engine's value
 FORCE_RANGE = 200.0     # [N] wrench sliders
@@ -361,3 +362,84 @@ class PushPanel:
             self.send(C.ClearWrench(f"sliders:{link}", missing_ok=True), client)
         else:
             self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])), client)
+
+
+class ViewPanel:
+    """Tab *View*: the views of the method — reflected-mass ellipsoids (one toggle for all, one per level),
+    the ghost robot in another transition mode, and recording the run.
+
+    Args:
+        server, tab, guard: As the other panels. scale_note: What the ellipsoids' scale is (shown).
+        on_record: Called with True (start) or False (stop) when Record is pressed.
+        live: False in a replay (no ghost, no recording: the recording is what is shown).
+    """
+
+    def __init__(self, server: viser.ViserServer, tab, guard: EditGuard, scale_note: str,
+                 on_record: Callable[[bool], None], live: bool = True):
+        gui = server.gui
+        self.server, self.guard, self.live = server, guard, live
+        self.level_boxes: list = []
+        self.on_levels: Callable[[], None] = lambda: None
+        with tab:
+            self.ellipsoids = gui.add_checkbox("Reflected-mass ellipsoids", initial_value=True)
+            self.note = gui.add_markdown(scale_note)
+            self.levels_folder = gui.add_folder("Ellipsoid per task")
+            self.ghost = gui.add_checkbox("Ghost robot", initial_value=False, disabled=not live)
+            self.ghost_mode = gui.add_dropdown("Ghost transition", ("hard", "dls", "smooth"), initial_value="hard",
+                                               disabled=not live)
+            self.ghost_note = gui.add_markdown("The ghost (translucent) runs the same scenario, references and "
+                                               "pushes in the mode chosen here; dashed in the plots.")
+            self.record = gui.add_button("Record", disabled=not live)
+            self.record_status = gui.add_markdown("")
+        self._recording = False
+
+        def ghost_command(_value) -> C.Command:
+            return C.SetGhost(bool(self.ghost.value), str(self.ghost_mode.value))
+
+        guard.on_edit(self.ghost, ghost_command)
+        guard.on_edit(self.ghost_mode, ghost_command)
+        guard.listen(self.ellipsoids.on_update, lambda _event: self.on_levels(), "ellipsoid toggle")
+
+        def record(event) -> None:
+            self._recording = not self._recording
+            self.record.label = "Stop recording" if self._recording else "Record"
+            self.record.color = "red" if self._recording else None
+            on_record(self._recording)
+
+        guard.listen(self.record.on_click, record, "record button")
+
+    def set_levels(self, names: list[str]) -> None:
+        """One checkbox per drawn level (a new hierarchy)."""
+        for box in self.level_boxes:
+            box.remove()
+        with self.levels_folder:
+            self.level_boxes = [self.server.gui.add_checkbox(name, initial_value=True) for name in names]
+        for box in self.level_boxes:
+            self.guard.listen(box.on_update, lambda _event: self.on_levels(), "ellipsoid toggle")
+
+    def visible_levels(self) -> np.ndarray:
+        return np.array([bool(b.value) for b in self.level_boxes], dtype=bool)
+
+    def show(self, frame: np.ndarray, status: str) -> None:
+        """The ghost's state from a frame; the recorder's status."""
+        if self.live:
+            self.guard.sync(self.ghost, bool(frame["ghost"]))
+            if frame["ghost"]:
+                codes = {code: name for name, code in TRANSITION_CODES.items()}
+                self.guard.sync(self.ghost_mode, codes.get(int(frame["ghost_transition"]), "hard"))
+        message = frame["ghost_message"].decode()
+        self.ghost_note.content = (f"⚠️ {message}" if message else
+                                   "The ghost (translucent) runs the same scenario, references and pushes in the "
+                                   "mode chosen here; dashed in the plots.")
+        self.record_status.content = status
+
+    @property
+    def recording(self) -> bool:
+        """Whether the button says a recording runs."""
+        return self._recording
+
+    def recording_stopped(self) -> None:
+        """The recorder stopped by itself (the session ended): the button says Record again."""
+        self._recording = False
+        self.record.label = "Record"
+        self.record.color = None

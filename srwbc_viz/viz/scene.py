@@ -14,7 +14,7 @@ import viser
 from srwbc_viz.control.dynamics import link_frame
 from srwbc_viz.model import RobotModel
 
-__all__ = ["FORCE_SCALE", "TORQUE_SCALE", "RobotScene", "rotmat_to_wxyz"]
+__all__ = ["FORCE_SCALE", "TORQUE_SCALE", "RobotBody", "RobotScene", "rotmat_to_wxyz"]
 
 FORCE_SCALE = 0.005   # [m/N] arrow length per newton
 TORQUE_SCALE = 0.01   # [m/(N m)] arrow length per newton metre
@@ -43,6 +43,84 @@ def rotmat_to_wxyz(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+class RobotBody:
+    """The scene nodes that draw one robot's links (batched primitives and meshes), posed from q.
+
+    Args:
+        server: The viser server. robot: The robot model (visuals and kinematics). root: Scene-tree prefix.
+        tint: Draw every link in this colour (the ghost) instead of its own. opacity: Of every link (None:
+            the links' own).
+    """
+
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, root: str = "/robot",
+                 tint: tuple[int, int, int] | None = None, opacity: float | None = None):
+        self.robot = robot
+        model = robot.pin_model
+        self.data = model.createData()
+        self.visuals = robot.visuals()
+        link_ids = {v.link: link_frame(model, v.link) for v in self.visuals}
+        self._groups = []  # (handle, frame ids, origins R, origins p)
+        for shape, unit in _UNIT_MESHES.items():
+            items = [v for v in self.visuals if v.shape == shape]
+            if not items:
+                continue
+            colors = np.array([tint if tint is not None else np.round(255 * v.rgba[:3]) for v in items],
+                              dtype=np.uint8)
+            opacities = np.array([opacity if opacity is not None else v.rgba[3] for v in items], dtype=np.float32)
+            handle = server.scene.add_batched_meshes_simple(
+                f"{root}/{shape}s", unit.vertices, unit.faces,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(items), 1)), batched_positions=np.zeros((len(items), 3)),
+                batched_scales=np.array([v.scale for v in items]), batched_colors=colors,
+                batched_opacities=opacities if np.any(opacities < 1) else None, lod="off",
+                cast_shadow=False, receive_shadow=False)  # shadows double the cost of software WebGL
+            origins = np.array([v.origin for v in items])
+            self._groups.append((handle, [int(link_ids[v.link]) for v in items], origins[:, :3, :3], origins[:, :3, 3]))
+        self._meshes = []
+        for k, v in enumerate(v for v in self.visuals if v.shape == "mesh"):
+            mesh = v.mesh.copy()
+            mesh.apply_scale(v.scale)
+            alpha = opacity if opacity is not None else float(v.rgba[3])
+            color = tint if tint is not None else tuple(int(c) for c in np.round(255 * v.rgba[:3]))
+            handle = server.scene.add_mesh_simple(f"{root}/mesh_{k}", mesh.vertices, mesh.faces, color=color,
+                                                  opacity=alpha if alpha < 1 else None,
+                                                  cast_shadow=False, receive_shadow=False)
+            self._meshes.append((handle, link_ids[v.link], v.origin))
+        self._visible = True
+
+    def pose(self, q: np.ndarray) -> None:
+        """Set every link's pose at configuration q."""
+        model, data = self.robot.pin_model, self.data
+        pin.framesForwardKinematics(model, data, q)
+        for handle, fids, Ro, po in self._groups:
+            R_link = np.array([data.oMf[i].rotation for i in fids])
+            p_link = np.array([data.oMf[i].translation for i in fids])
+            handle.batched_positions = p_link + np.einsum("nij,nj->ni", R_link, po)
+            handle.batched_wxyzs = rotmat_to_wxyz(np.einsum("nij,njk->nik", R_link, Ro))
+        for handle, fid, origin in self._meshes:
+            T = data.oMf[fid].homogeneous @ origin
+            handle.position = T[:3, 3]
+            handle.wxyz = rotmat_to_wxyz(T[:3, :3])
+
+    @property
+    def nodes(self) -> list:
+        return [h for h, *_ in self._groups] + [h for h, *_ in self._meshes]
+
+    @property
+    def visible(self) -> bool:
+        return self._visible
+
+    @visible.setter
+    def visible(self, value: bool) -> None:
+        if bool(value) != self._visible:
+            self._visible = bool(value)
+            for node in self.nodes:
+                node.visible = self._visible
+
+    def remove(self) -> None:
+        for node in self.nodes:
+            node.remove()
+
+
 class RobotScene:
     """Viser scene nodes of one robot and its tasks.
 
@@ -57,34 +135,9 @@ class RobotScene:
         self.server = server
         self.robot = robot
         self.root = root
-        model = robot.pin_model
-        self.data = model.createData()
-        self.visuals = robot.visuals()
-        link_ids = {v.link: link_frame(model, v.link) for v in self.visuals}
-        self._groups = []  # (handle, frame ids, origins R, origins p)
-        for shape, unit in _UNIT_MESHES.items():
-            items = [v for v in self.visuals if v.shape == shape]
-            if not items:
-                continue
-            colors = np.array([np.round(255 * v.rgba[:3]) for v in items], dtype=np.uint8)
-            opacities = np.array([v.rgba[3] for v in items], dtype=np.float32)
-            handle = server.scene.add_batched_meshes_simple(
-                f"{root}/{shape}s", unit.vertices, unit.faces,
-                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(items), 1)), batched_positions=np.zeros((len(items), 3)),
-                batched_scales=np.array([v.scale for v in items]), batched_colors=colors,
-                batched_opacities=opacities if np.any(opacities < 1) else None, lod="off",
-                cast_shadow=False, receive_shadow=False)  # shadows double the cost of software WebGL
-            origins = np.array([v.origin for v in items])
-            self._groups.append((handle, [int(link_ids[v.link]) for v in items], origins[:, :3, :3], origins[:, :3, 3]))
-        self._meshes = []
-        for k, v in enumerate(v for v in self.visuals if v.shape == "mesh"):
-            mesh = v.mesh.copy()
-            mesh.apply_scale(v.scale)
-            handle = server.scene.add_mesh_simple(f"{root}/mesh_{k}", mesh.vertices, mesh.faces,
-                                                  color=tuple(int(c) for c in np.round(255 * v.rgba[:3])),
-                                                  opacity=float(v.rgba[3]) if v.rgba[3] < 1 else None,
-                                                  cast_shadow=False, receive_shadow=False)
-            self._meshes.append((handle, link_ids[v.link], v.origin))
+        self.body = RobotBody(server, robot, root)
+        self.data = self.body.data
+        self.visuals = self.body.visuals
         self.anchors = list(anchors)
         self._frame_nodes = [server.scene.add_frame(f"/tasks/{a}", axes_length=0.14, axes_radius=0.008)
                              for a in self.anchors]
@@ -109,17 +162,7 @@ class RobotScene:
         if self._last_key is not None and np.allclose(key, self._last_key, rtol=0.0, atol=1e-6):
             return False
         self._last_key = key
-        model, data = self.robot.pin_model, self.data
-        pin.framesForwardKinematics(model, data, q)
-        for handle, fids, Ro, po in self._groups:
-            R_link = np.array([data.oMf[i].rotation for i in fids])
-            p_link = np.array([data.oMf[i].translation for i in fids])
-            handle.batched_positions = p_link + np.einsum("nij,nj->ni", R_link, po)
-            handle.batched_wxyzs = rotmat_to_wxyz(np.einsum("nij,njk->nik", R_link, Ro))
-        for handle, fid, origin in self._meshes:
-            T = data.oMf[fid].homogeneous @ origin
-            handle.position = T[:3, 3]
-            handle.wxyz = rotmat_to_wxyz(T[:3, :3])
+        self.body.pose(q)
         for k, (node, target) in enumerate(zip(self._frame_nodes, self._target_nodes, strict=True)):
             node.position = frame["anchor_pos"][k]
             node.wxyz = rotmat_to_wxyz(frame["anchor_rot"][k])
@@ -149,7 +192,7 @@ class RobotScene:
     @property
     def robot_nodes(self) -> list:
         """The scene handles that draw the robot itself (batched primitives and meshes)."""
-        return [h for h, *_ in self._groups] + [h for h, *_ in self._meshes]
+        return self.body.nodes
 
     def link_position(self, link: str, q: np.ndarray) -> np.ndarray:
         """World position of a link's frame at configuration q."""
@@ -158,10 +201,7 @@ class RobotScene:
         return self.data.oMf[link_frame(model, link)].translation.copy()
 
     def remove(self) -> None:
-        for handle, *_ in self._groups:
-            handle.remove()
-        for handle, *_ in self._meshes:
-            handle.remove()
+        self.body.remove()
         for node in self._frame_nodes + self._target_nodes:
             node.remove()
         self._arrows.remove()
