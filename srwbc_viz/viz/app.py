@@ -62,7 +62,7 @@ CALL_TIMEOUT = 30.0  # [s] App.call waits this long for the event loop
 STALL_AFTER = 10.0  # [s] a client whose connection has taken none of the data waiting for it this long is gone
 PANEL_HZ = 10.0
 PLOT_HZ = 4.0
-GHOST_TINT, GHOST_OPACITY = (110, 160, 255), 0.3
+GHOST_TINT, GHOST_OPACITY = (255, 140, 50), 0.35
 
 
 def is_loopback(host: str) -> bool:
@@ -396,7 +396,7 @@ class App:
         on = int(frame["ghost"]) != GHOST_OFF
         self.ghost.visible = on
         if on:
-            self.ghost.pose(frame["ghost_q"])
+            self.ghost.pose(frame["ghost_q"], (0.0, -float(self.view.ghost_offset.value), 0.0))
 
     def _ellipsoid_visibility(self) -> None:
         if self.ellipsoids is not None:

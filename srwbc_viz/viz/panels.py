@@ -364,6 +364,12 @@ class PushPanel:
             self.send(C.ApplyWrench(f"sliders:{link}", link, tuple(values[:3]), tuple(values[3:])), client)
 
 
+GHOST_OFFSET = 1.6  # [m] the ghost is drawn this far along the world's −y axis (0: on the robot)
+GHOST_NOTE = ("The ghost (translucent) runs the same scenario, references and pushes in the mode chosen here; "
+              "dashed in the plots. Its poses differ from the robot's by centimetres at most, so it is drawn "
+              "beside it (0 m: on it).")
+
+
 class ViewPanel:
     """Tab *View*: the views of the method — reflected-mass ellipsoids (one toggle for all, one per level),
     the ghost robot in another transition mode, and recording the run.
@@ -387,8 +393,9 @@ class ViewPanel:
             self.ghost = gui.add_checkbox("Ghost robot", initial_value=False, disabled=not live)
             self.ghost_mode = gui.add_dropdown("Ghost transition", ("hard", "dls", "smooth"), initial_value="hard",
                                                disabled=not live)
-            self.ghost_note = gui.add_markdown("The ghost (translucent) runs the same scenario, references and "
-                                               "pushes in the mode chosen here; dashed in the plots.")
+            self.ghost_offset = gui.add_slider("Ghost drawn beside [m]", min=0.0, max=3.0, step=0.1,
+                                               initial_value=GHOST_OFFSET)
+            self.ghost_note = gui.add_markdown(GHOST_NOTE)
             self.record = gui.add_button("Record", disabled=not live)
             self.record_status = gui.add_markdown("")
         self._recording = False
@@ -428,9 +435,7 @@ class ViewPanel:
                 codes = {code: name for name, code in TRANSITION_CODES.items()}
                 self.guard.sync(self.ghost_mode, codes.get(int(frame["ghost_transition"]), "hard"))
         message = frame["ghost_message"].decode()
-        self.ghost_note.content = (f"⚠️ {message}" if message else
-                                   "The ghost (translucent) runs the same scenario, references and pushes in the "
-                                   "mode chosen here; dashed in the plots.")
+        self.ghost_note.content = f"⚠️ {message}" if message else GHOST_NOTE
         self.record_status.content = status
 
     @property

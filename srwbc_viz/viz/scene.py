@@ -87,18 +87,19 @@ class RobotBody:
             self._meshes.append((handle, link_ids[v.link], v.origin))
         self._visible = True
 
-    def pose(self, q: np.ndarray) -> None:
-        """Set every link's pose at configuration q."""
+    def pose(self, q: np.ndarray, offset=None) -> None:
+        """Set every link's pose at configuration q (drawn shifted by ``offset`` [m], world axes)."""
         model, data = self.robot.pin_model, self.data
+        shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
         pin.framesForwardKinematics(model, data, q)
         for handle, fids, Ro, po in self._groups:
             R_link = np.array([data.oMf[i].rotation for i in fids])
             p_link = np.array([data.oMf[i].translation for i in fids])
-            handle.batched_positions = p_link + np.einsum("nij,nj->ni", R_link, po)
+            handle.batched_positions = p_link + np.einsum("nij,nj->ni", R_link, po) + shift
             handle.batched_wxyzs = rotmat_to_wxyz(np.einsum("nij,njk->nik", R_link, Ro))
         for handle, fid, origin in self._meshes:
             T = data.oMf[fid].homogeneous @ origin
-            handle.position = T[:3, 3]
+            handle.position = T[:3, 3] + shift
             handle.wxyz = rotmat_to_wxyz(T[:3, :3])
 
     @property
