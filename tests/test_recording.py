@@ -109,7 +109,7 @@ def test_a_recorded_live_session_reruns_headless_to_1e_9(tmp_path):
     assert max(errors) <= 1e-9, max(errors)
 
     out = tmp_path / "export"
-    log_arrays, metrics = export(loaded, out, figures=False)
+    export(loaded, out, figures=False)
     saved = analysis.load_log(out / "log.npz")
     assert len(saved["t"]) == loaded.steps
     steps_of = np.rint(saved["t"] / 0.001).astype(int)  # a log row holds the state at its step's start

@@ -51,7 +51,6 @@ def test_telemetry_directions_are_the_decompositions_and_the_levels_drawn_are_th
     rec = np.zeros((), dtype=layout.dtype())
     pack(rec, engine.snapshot(), 0, 1.0, {})
     ctrl = engine.controller
-    q, dq = engine.world.state()
     dec = ctrl.decomposition()
     for i, task in enumerate(ctrl.tasks):
         if task.dim == 3:
@@ -71,7 +70,8 @@ def test_a_ghost_in_the_same_mode_follows_the_robot_bit_for_bit_through_every_co
     from the robot's state (without the controller's derivative history: close, not equal)."""
     runner = Runner(make_engine("ideal"), "sim1")
     runner.handle(C.SetGhost(True, "smooth"))
-    script = {10: C.ApplyWrench("p", "right_tcp", (0.0, 40.0, 0.0)), 200: C.SetThreshold("right_tcp_position", 9.0),
+    script = {10: C.ApplyWrench("p", "right_tcp", (0.0, 40.0, 0.0)),
+              200: C.SetThreshold("right_tcp_position", 9.0),
               300: C.SpringWrench("s", "left_tcp", (0.4, 0.3, 1.1)), 400: C.ClearWrench(None),
               500: C.SetEnabled("left_tcp_orientation", False), 700: C.Reset(), 800: C.SetActivationWidth("posture", 0.2)}
     for k in range(1000):
