@@ -126,3 +126,61 @@ def test_a_recording_of_changed_files_is_not_rerun_silently(tmp_path):
     assert rec.changed_files() == [str(tmp_path / "gone.toml")]
     with pytest.raises(SrwbcError, match="changed since the recording"):
         export(rec, tmp_path / "out")
+
+
+def _a_short_recording(folder) -> str:
+    """A recording of 2 s of the live loop with a push (the file a person's Record button writes)."""
+    frames = []
+    with SimProcess("free") as sp:
+        since = 0
+        _wait(sp.telemetry.latest, 30, "the first frame")
+        assert sp.request(C.ApplyWrench("push", "right_tcp", (0.0, 0.0, 30.0))).ok
+        t_end = float(sp.telemetry.latest()["t"]) + 2.0
+        while not frames or float(frames[-1]["t"]) < t_end:
+            got, since = sp.telemetry.since(since)
+            frames.extend(got)
+            time.sleep(0.02)
+        log = sp.session_log()
+        layout = sp.telemetry.layout
+    return str(from_session(log, frames, layout, 0.001).save(folder / "short"))
+
+
+def test_the_export_and_replay_commands(tmp_path):
+    """`srwbc-viz export FILE --out DIR` writes the headless files; `srwbc-viz replay FILE --port P` serves
+    the page and stops cleanly on SIGTERM."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+
+    path = _a_short_recording(tmp_path)
+    out = tmp_path / "exported"
+    proc = subprocess.run([sys.executable, "-m", "srwbc_viz.cli", "export", path, "--out", str(out), "--quiet",
+                           "--no-figures"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["recording"]["steps"] == Recording.load(path).steps and not metrics["diverged"]
+    assert len(analysis.load_log(out / "log.npz")["t"]) == metrics["recording"]["steps"]
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    app = subprocess.Popen([sys.executable, "-m", "srwbc_viz.cli", "replay", path, "--port", str(port)],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=os.environ.copy())
+    try:
+        deadline = time.time() + 120
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as response:
+                    assert response.status == 200
+                    break
+            except OSError:
+                assert app.poll() is None, app.stdout.read()
+                assert time.time() < deadline, "the replay never served"
+                time.sleep(0.5)
+    finally:
+        app.send_signal(signal.SIGTERM)
+        code = app.wait(60)
+    assert code == 0, app.stdout.read()[-2000:]
