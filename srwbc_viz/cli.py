@@ -47,8 +47,6 @@ def _checked_scenario(name_or_path: str, **kw):
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import signal
-
     from srwbc_viz.viz.app import App
 
     if args.robot and args.scenario:
@@ -57,8 +55,15 @@ def _serve(args: argparse.Namespace) -> int:
     _checked_scenario(scenario)
     app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing,
               record_dir=args.record_dir)
-    signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
-    print(f"srwbc-viz: serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)", flush=True)
+    return _run_app(app, f"serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)")
+
+
+def _run_app(app, banner: str) -> int:
+    """Serve until Ctrl-C or SIGTERM (which stop cleanly, the loop process too)."""
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: app.request_stop())
+    print(f"srwbc-viz: {banner}", flush=True)
     if app.exposure:
         print(f"srwbc-viz: WARNING: {app.exposure}", flush=True)
     try:
@@ -71,21 +76,10 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    import signal
-
     from srwbc_viz.viz.app import App
 
     app = App(host=args.host, port=args.port, replay=args.file)
-    signal.signal(signal.SIGTERM, lambda *_: app.request_stop())
-    src = app.sim
-    print(f"srwbc-viz: replaying {args.file} ({src.duration:.1f} s) on {app.url}  (Ctrl-C to stop)", flush=True)
-    try:
-        app.run()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.stop()
-    return 0
+    return _run_app(app, f"replaying {args.file} ({app.sim.duration:.1f} s) on {app.url}  (Ctrl-C to stop)")
 
 
 def _export(args: argparse.Namespace) -> int:

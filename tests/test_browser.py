@@ -9,6 +9,7 @@ the missing browser into a failure. Writes a screenshot to tests/artifacts/gui.p
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import re
@@ -246,14 +247,17 @@ def app():
         instance.stop()
 
 
-@pytest.fixture(scope="module")
-def context():
+@contextlib.contextmanager
+def browser_context(init_script: str | None = None):
+    """A headless Chromium with a fresh profile (``init_script`` runs in every page before its own)."""
     profile = tempfile.mkdtemp(prefix="srwbc-chromium-")
     pw = sync_playwright().start()
     try:
         ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
                                                     args=BROWSER_ARGS, viewport=VIEWPORT)
         ctx.set_default_timeout(PAGE_TIMEOUT_MS)
+        if init_script:
+            ctx.add_init_script(init_script)
         try:
             yield ctx
         finally:
@@ -261,6 +265,12 @@ def context():
     finally:
         pw.stop()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def context():
+    with browser_context() as ctx:
+        yield ctx
 
 
 @pytest.fixture(scope="module")

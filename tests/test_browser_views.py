@@ -16,13 +16,10 @@ import numpy as np
 import pytest
 from test_browser import (  # the helpers of the GUI's browser tests (skips this module without a browser)
     ARTIFACTS,
-    BROWSER_ARGS,
-    CHROMIUM,
-    PAGE_TIMEOUT_MS,
-    VIEWPORT,
     _free_port,
     _screenshot,
     active_wrench,
+    browser_context,
     latest,
     open_gui,
     wait_for,
@@ -57,22 +54,8 @@ RECORD_CANVAS_TEXT = """
 
 @pytest.fixture(scope="module")
 def context():
-    from playwright.sync_api import sync_playwright
-
-    profile = tempfile.mkdtemp(prefix="srwbc-chromium-")
-    pw = sync_playwright().start()
-    try:
-        ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True,
-                                                    args=BROWSER_ARGS, viewport=VIEWPORT)
-        ctx.set_default_timeout(PAGE_TIMEOUT_MS)
-        ctx.add_init_script(RECORD_CANVAS_TEXT)
-        try:
-            yield ctx
-        finally:
-            ctx.close()
-    finally:
-        pw.stop()
-        shutil.rmtree(profile, ignore_errors=True)
+    with browser_context(RECORD_CANVAS_TEXT) as ctx:
+        yield ctx
 
 
 @pytest.fixture(scope="module")
