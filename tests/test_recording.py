@@ -170,16 +170,12 @@ def test_the_export_and_replay_commands(tmp_path):
     app = subprocess.Popen([sys.executable, "-m", "srwbc_viz.cli", "replay", path, "--port", str(port)],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=os.environ.copy())
     try:
-        deadline = time.time() + 120
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2) as response:
-                    assert response.status == 200
-                    break
-            except OSError:
-                assert app.poll() is None, app.stdout.read()
-                assert time.time() < deadline, "the replay never served"
-                time.sleep(0.5)
+        banner = app.stdout.readline()  # printed once the page is built and the signal handler is set
+        while banner and "replaying" not in banner:
+            banner = app.stdout.readline()
+        assert "replaying" in banner and f":{port}" in banner, banner
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as response:
+            assert response.status == 200
     finally:
         app.send_signal(signal.SIGTERM)
         code = app.wait(60)
