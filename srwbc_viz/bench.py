@@ -6,16 +6,29 @@ variants are compared within one run.
 
 from __future__ import annotations
 
+import fnmatch
+import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from srwbc_viz.config import load_controller, load_robot
-from srwbc_viz.control import TRANSITION_MODES, Controller, kernel
+from srwbc_viz.control import (
+    TRANSITION_MODES,
+    Controller,
+    PlatformPoseTask,
+    PostureTask,
+    RotationTask,
+    TranslationTask,
+    kernel,
+)
 from srwbc_viz.model import RobotModel
 
-__all__ = ["StealMeter", "bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
+__all__ = ["SCALING_ROBOTS", "ScalingRobot", "StealMeter", "bench_controller", "bench_headless", "bench_loop",
+           "bench_scaling", "moving_trajectory", "scaling_controller", "stats"]
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -169,6 +182,15 @@ def format_table(result: dict) -> str:
             lines += [f"    {k:32s} {v:8.1f} µs" for k, v in value.items()]
         else:
             lines.append(f"  {key:34s} {value:8.1f} µs")
+    scaling = result.get("controller_scaling_us")
+    if scaling:
+        lines.append("controller_scaling_us (smooth):")
+        for name, row in scaling["robots"].items():
+            lines.append(f"    {name:20s} n = {row['n']:3d}  median {row['median']:8.1f} µs  p99 {row['p99']:8.1f} µs")
+        for name, why in scaling["skipped"].items():
+            lines.append(f"    {name:20s} skipped: {why}")
+        if "k" in scaling:
+            lines.append(f"    cost ∝ n^k, k = {scaling['k']}")
     for key in ("loop_realtime", "headless_speedup", "headless_cpu_steal_percent"):
         if key in result:
             lines.append(f"{key}: {result[key]}")
@@ -214,3 +236,145 @@ def bench_headless(sim_seconds: float = 5.0) -> float:
                                  stream=io.StringIO())
     return metrics["speedup"]
 
+
+
+# ------------------------------------------------------------------------------------ scaling with n
+
+
+@dataclass(frozen=True)
+class ScalingRobot:
+    """A robot of ``controller_scaling_us``: a URDF of example-robot-data (None: the default robot), the
+    end-effectors that get a translation and a rotation task, the joints to lock (fnmatch patterns), and
+    whether virtual platform x, y, yaw joints carry it (then a platform_pose task comes first)."""
+
+    name: str
+    urdf: str | None
+    end_effectors: tuple[str, ...]
+    lock: tuple[str, ...] = ()
+    planar_base: bool = False
+
+
+#: Robots of growing size, n = 7, 20, 32, 49 (after locking and the virtual base).
+SCALING_ROBOTS = (
+    ScalingRobot("panda", "panda_description/urdf/panda.urdf", ("panda_hand_tcp",), lock=("panda_finger_joint*",)),
+    ScalingRobot("default", None, ("right_tcp", "left_tcp"), planar_base=True),
+    ScalingRobot("talos_upper_body", "talos_data/robots/talos_full_v2.urdf",
+                 ("gripper_left_base_link", "gripper_right_base_link"), lock=("leg_*",)),
+    ScalingRobot("tiago_hands", "tiago_description/robots/tiago.urdf", ("hand_palm_link",), planar_base=True),
+)
+
+_PLATFORM_JOINTS = ("platform_x", "platform_y", "platform_yaw")
+_PROVISIONAL_ARMATURE = 0.05  # [kg m² or kg] on every joint without one (a wrist's own inertia is ~1e-3)
+
+
+def _example_robot_data() -> Path | None:
+    """The robots folder of a pip-installed example-robot-data (a bench/test dependency), or None."""
+    for p in sys.path:
+        robots = Path(p or ".") / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if robots.is_dir():
+            return robots
+    return None
+
+
+def _with_planar_base(model):
+    """``model`` carried by virtual prismatic x, y and revolute yaw joints (frame "platform" on the last)."""
+    import pinocchio as pin
+
+    base = pin.Model()
+    parent = 0
+    for name, joint in zip(_PLATFORM_JOINTS, (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelRZ()),
+                           strict=True):
+        parent = base.addJoint(parent, joint, pin.SE3.Identity(), name)
+        base.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
+    frame = base.addFrame(pin.Frame("platform", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    return pin.appendModel(base, model, frame, pin.SE3.Identity())
+
+
+def scaling_controller(robot: ScalingRobot, robots_dir: Path | None = None):
+    """PROVISIONAL (until ``srwbc-viz init`` of issue 11 lands, whose output this is to be replaced with):
+    the controller of a :class:`ScalingRobot` with the hierarchy init is to write — a platform_pose task
+    first if the base is planar, per end-effector a translation and a rotation task, a posture task
+    over all joints last (impedance-only) — with the default robot's gains and thresholds of 2× each
+    level's largest reflected mass/inertia at home (so no level starts truncated).
+
+    The Pinocchio model: the URDF, joints that are not revolute/prismatic (continuous wheels, a floating
+    base) and the ``lock`` patterns locked at 0 (``pin.buildReducedModel``), an armature of
+    _PROVISIONAL_ARMATURE where the URDF gives none. Home is the middle of the joint limits (the default
+    robot: its own home).
+
+    Returns (controller, q_home).
+    """
+    import pinocchio as pin
+
+    if robot.urdf is None:
+        from srwbc_viz.config import load_robot
+
+        default = RobotModel(load_robot())
+        model, q_home = default.pin_model, default.q_home
+    else:
+        model = pin.buildModelFromUrdf(str((robots_dir or _example_robot_data()) / robot.urdf))
+        supported = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+                     "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
+        lock = [j for j in range(1, model.njoints)
+                if model.joints[j].shortname() not in supported
+                or any(fnmatch.fnmatch(model.names[j], p) for p in robot.lock)]
+        model = pin.buildReducedModel(model, lock, pin.neutral(model))
+        if robot.planar_base:
+            model = _with_planar_base(model)
+        model.armature[model.armature == 0.0] = _PROVISIONAL_ARMATURE
+        # home: the middle of each joint's limits (0 where a joint has none, e.g. the virtual base)
+        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+        finite = (np.abs(lo) < 2 * np.pi) & (np.abs(hi) < 2 * np.pi) & (hi > lo)
+        q_home = np.where(finite, 0.5 * (lo + hi), 0.0)
+
+    def hierarchy(limits):
+        tasks, k = [], 0
+        if robot.planar_base:
+            tasks.append(PlatformPoseTask("platform", "platform", [400.0, 400.0, 100.0], [100.0, 100.0, 40.0],
+                                          limits[k]))
+            k += 1
+        for ee in robot.end_effectors:
+            tasks.append(TranslationTask(f"{ee}_position", ee, 1000.0, 100.0, limits[k]))
+            tasks.append(RotationTask(f"{ee}_orientation", ee, 100.0, 30.0, limits[k + 1]))
+            k += 2
+        tasks.append(PostureTask("posture", 150.0, 20.0, limits[k], joints=list(model.names)[1:],
+                                 impedance_only=True))
+        return tasks
+
+    levels = int(robot.planar_base) + 2 * len(robot.end_effectors) + 1
+    probe = Controller(model, hierarchy([1e12] * levels))
+    reflected = probe.decompose_at(q_home)
+    limits = []
+    for i in range(levels):
+        s = reflected.sigma(i)[: reflected.rank[i]]
+        limits.append(2.0 / float(s[-1]) ** 2)
+    return Controller(model, hierarchy(limits)), q_home
+
+
+def bench_scaling(steps: int = 2000) -> dict:
+    """``Controller.step`` (smooth) along a moving trajectory for each of SCALING_ROBOTS, and the exponent
+    k of a least-squares fit of log(median) = k log(n) + c. Robots whose package is not installed are
+    skipped (and listed under ``skipped``)."""
+    robots_dir = _example_robot_data()
+    out: dict = {"robots": {}, "skipped": {}}
+    for robot in SCALING_ROBOTS:
+        if robot.urdf is not None and robots_dir is None:
+            out["skipped"][robot.name] = "example-robot-data is not installed (pip install example-robot-data)"
+            continue
+        ctrl, q_home = scaling_controller(robot, robots_dir)
+        traj = list(moving_trajectory(q_home, steps, ctrl.params.dt))
+        for t, q, dq in traj[:50]:
+            ctrl.step(q, dq, t)
+        ctrl.reset()
+        samples = []
+        for t, q, dq in traj:
+            t0 = time.perf_counter()
+            ctrl.step(q, dq, t)
+            samples.append(time.perf_counter() - t0)
+        out["robots"][robot.name] = {"n": ctrl.n, "levels": len(ctrl.tasks), **stats(samples)}
+    rows = list(out["robots"].values())
+    if len(rows) >= 2:
+        n = np.log([r["n"] for r in rows])
+        t = np.log([r["median"] for r in rows])
+        out["k"] = round(float(np.polyfit(n, t, 1)[0]), 2)
+    return out

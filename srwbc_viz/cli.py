@@ -17,6 +17,8 @@ def _bench(args: argparse.Namespace) -> int:
     from srwbc_viz import bench
 
     result = bench.bench_controller(steps=args.steps)
+    if args.scaling_steps > 0:
+        result["controller_scaling_us"] = bench.bench_scaling(steps=args.scaling_steps)
     if args.loop_seconds > 0:
         result["loop_realtime"] = bench.bench_loop(seconds=args.loop_seconds)
     if args.headless_seconds > 0:
@@ -156,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")
+    b.add_argument("--scaling-steps", type=int, default=2000,
+                   help="steps per robot of controller_scaling_us (example-robot-data; default 2000; 0: skip)")
     b.add_argument("--loop-seconds", type=float, default=60.0,
                    help="seconds of the realtime loop with a telemetry consumer (default 60; 0: skip)")
     b.add_argument("--headless-seconds", type=float, default=5.0,

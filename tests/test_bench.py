@@ -1,0 +1,44 @@
+"""The bench's robot set-up for ``controller_scaling_us`` (robots of example-robot-data)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from srwbc_viz import bench
+
+needs_robots = pytest.mark.skipif(bench._example_robot_data() is None,
+                                  reason="example-robot-data is not installed (a test/bench dependency)")
+
+
+@needs_robots
+@pytest.mark.parametrize("robot", bench.SCALING_ROBOTS, ids=lambda r: r.name)
+def test_scaling_robot_starts_with_every_level_fully_active(robot):
+    """Each scaling robot's hierarchy (platform first if planar, a translation and a rotation task per
+    end-effector, posture last over all joints) has thresholds above its reflected inertia at home."""
+    ctrl, q_home = bench.scaling_controller(robot)
+    kinds = ctrl.kinds
+    assert kinds[-1] == "posture" and ctrl.hierarchy.ends_with_full_posture
+    assert (kinds[0] == "platform_pose") == robot.planar_base
+    assert kinds.count("translation") == kinds.count("rotation") == len(robot.end_effectors)
+    d = ctrl.decompose_at(q_home)
+    for i in range(d.levels):
+        assert d.rank[i] > 0 and np.all(d.activation(i)[: d.rank[i]] == 1.0), ctrl.task_names[i]
+
+
+def test_bench_scaling_skips_robots_whose_package_is_missing(monkeypatch):
+    """Without example-robot-data the bench times the default robot alone and says why the others are missing."""
+    monkeypatch.setattr(bench, "_example_robot_data", lambda: None)
+    out = bench.bench_scaling(steps=20)
+    assert list(out["robots"]) == ["default"]
+    assert set(out["skipped"]) == {r.name for r in bench.SCALING_ROBOTS if r.urdf is not None}
+    assert all("example-robot-data" in why for why in out["skipped"].values())
+    assert "k" not in out
+
+
+@needs_robots
+def test_bench_scaling_fits_an_exponent():
+    out = bench.bench_scaling(steps=20)
+    ns = [row["n"] for row in out["robots"].values()]
+    assert ns == sorted(ns) and len(ns) == len(bench.SCALING_ROBOTS)
+    assert np.isfinite(out["k"])
