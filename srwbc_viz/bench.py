@@ -136,6 +136,7 @@ def bench_controller(steps: int = 3000) -> dict:
     level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
     y = np.random.default_rng(0).standard_normal(ctrl.msum)
     z = np.zeros(ctrl.msum)
+    acc = np.zeros(ctrl.n)
     offsets = ws.off.copy()
     for k, (_t, q, dq) in enumerate(traj):
         parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
@@ -154,7 +155,7 @@ def bench_controller(steps: int = 3000) -> dict:
             kernel.decompose(w, mode)
         parts["mu_derivative"] += _time(lambda k=k: kernel.differentiate_jsharp(w, 1e-3, ctrl.params.mu_rate_limit,
                                                                                k > 0), 1)
-        parts["B_apply"] += _time(lambda: kernel.apply_B(ws.J, ws.Jsh, ws.off, y, z), 1)
+        parts["B_apply"] += _time(lambda: kernel.apply_BT(ws.J, ws.JshT, ws.off, y, z, acc), 1)
         parts["control_law"] += _time(lambda dq=dq: kernel.control_law(w, dq, False), 1)
     result["dynamics_us"] = stats(parts.pop("dynamics"))
     result["breakdown_us"] = {k: stats(v)["median"] for k, v in parts.items()}

@@ -77,9 +77,11 @@ class Controller:
             s = h.block(i)
             ws.Kbar[s, s] = t.spec.matrix("stiffness")
             ws.Dbar[s, s] = t.spec.matrix("damping")
+            self._mark_diagonal_gains(i)
         ws.Rwarm[:] = np.eye(h.msum)
         self.schedule = ThresholdSchedule([t.spec for t in h.tasks], self.params, ws.delta, ws.width)
         self.references = References(h.tasks, ws.off, ws)
+        self._report_slices = tuple(ws.slices[name] for name in kernel.REPORTED)
         self._mode = TRANSITION_MODES[self.params.transition]
         self._link_frame = {f.name: model.getFrameId(f.name) for f in model.frames}
         self._t_prev: float | None = None
@@ -180,6 +182,13 @@ class Controller:
                     target[s, s] = replace(t.spec, **{key: gain}).matrix(key)
         except InvalidParameter as exc:
             raise exc.within(f"task {t.name!r}") from None
+        self._mark_diagonal_gains(i)
+
+    def _mark_diagonal_gains(self, i: int) -> None:
+        ws, s = self.workspace, self.hierarchy.block(i)
+        K, D = ws.Kbar[s, s], ws.Dbar[s, s]
+        ws.diag_gains[i] = int(np.count_nonzero(K - np.diag(np.diag(K))) == 0
+                               and np.count_nonzero(D - np.diag(np.diag(D))) == 0)
 
     def gains(self, task: str | int) -> tuple[np.ndarray, np.ndarray]:
         """(K̄ᵢ, D̄ᵢ) of a task (copies)."""
@@ -258,12 +267,10 @@ class Controller:
             self._step_parts(q, dq, t)
         self._t_prev = t
         buf = ws.reported.copy()
-        sl = ws.slices
-        diag = StepDiagnostics(
-            t, self.task_names, self.kinds, self.offsets, self.schedule.enabled.copy(), buf[sl["sig"]],
-            buf[sl["act"]], ws.rank.copy(), buf[sl["delta"]], buf[sl["width"]], buf[sl["xerr"]], buf[sl["xdt"]],
-            buf[sl["F"]], buf[sl["fext"]])
-        return StepResult(buf[sl["tau"]], diag)
+        sig, act, xerr, xdt, F, delta, width, tau, fext = self._report_slices
+        diag = StepDiagnostics(t, h.names, h.kinds, self.offsets, self.schedule.enabled.copy(), buf[sig], buf[act],
+                               ws.rank.copy(), buf[delta], buf[width], buf[xerr], buf[xdt], buf[F], buf[fext])
+        return StepResult(buf[tau], diag)
 
     def _python_rows(self, dyn: RobotDynamics, ws, with_dot: bool, q=None) -> None:
         """Jacobian rows (and, with ``q``, errors) of the levels the kernels do not compute, and the frame
@@ -302,7 +309,7 @@ class Controller:
         kernel.task_errors(w, q)
         kernel.decompose(w, self._mode)
         if self.params.mu_mode == "exact":
-            self.workspace.Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
+            self.workspace.Jsh_dotT[:] = self.jsharp_derivative_exact(q, dq).T
         else:
             dt, history = self._derivative_step(t)
             kernel.differentiate_jsharp(w, dt, self.params.mu_rate_limit, history)
@@ -351,7 +358,7 @@ class Controller:
     @property
     def jsharp_derivative(self) -> np.ndarray:
         """The numerical, rate-limited d/dt J̄^# of the last step (n, Σm) (a copy)."""
-        return self.workspace.Jsh_dot.copy()
+        return self.workspace.Jsh_dotT.T.copy()
 
     def task_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """(J, J̇) stacked over levels (Σm, n) at the last step (copies)."""
@@ -371,8 +378,8 @@ class Controller:
 
     @staticmethod
     def _decomposition(ws) -> Decomposition:
-        return Decomposition(ws.off.copy(), ws.J.copy(), ws.M.copy(), ws.L.copy(), ws.Jsh.copy(), ws.Ublk.copy(),
-                             ws.sig.copy(), ws.act.copy(), ws.V.copy(), ws.rank.copy())
+        return Decomposition(ws.off.copy(), ws.J.copy(), ws.M.copy(), ws.L.copy(), ws.JshT.T.copy(), ws.UT.T.copy(),
+                             ws.sig.copy(), ws.act.copy(), ws.VT.T.copy(), ws.rank.copy())
 
     def decompose_at(self, q) -> Decomposition:
         """The decomposition at configuration q with the current thresholds (does not touch the state)."""
@@ -382,7 +389,8 @@ class Controller:
         self._python_rows(aux, ws, with_dot=False)
         ws.delta[:] = self.workspace.delta
         ws.width[:] = self.workspace.width
-        ws.Rwarm[:] = np.eye(self.msum)
+        ws.Rwarm[:] = np.eye(self.msum)  # no warm start from another state
+        ws.warm[:] = 0
         kernel.decompose(ws.struct, self._mode)
         return self._decomposition(ws)
 

@@ -31,6 +31,7 @@ class References:
         self.ws = ws
         self.ws.ref_rot[:] = np.eye(3)
         self._refs: list[Reference | None] = [None] * len(self.tasks)
+        self._missing = True  # (kept, not recomputed: the controller asks at every step)
 
     def _slice(self, i: int) -> slice:
         return slice(self.offsets[i], self.offsets[i + 1])
@@ -40,7 +41,8 @@ class References:
 
     @property
     def missing(self) -> bool:
-        return any(r is None for r in self._refs)
+        """Whether a level has no reference yet."""
+        return self._missing
 
     def set(self, i: int, position, velocity=None, acceleration=None, *, validate: bool = True) -> None:
         """Set level i's reference (velocity and acceleration default to zero). ``validate=False``
@@ -58,6 +60,7 @@ class References:
         ref.velocity = ws.xd_des[s]
         ref.acceleration = ws.xdd_des[s]
         self._refs[i] = ref
+        self._missing = any(r is None for r in self._refs)
         self._pack(i, ref.position)
 
     def _pack(self, i: int, position) -> None:
@@ -82,6 +85,7 @@ class References:
             ref.velocity = ws.xd_des[s]
             ref.acceleration = ws.xdd_des[s]
             self._pack(i, position)
+        self._missing = False
 
     def hold_current(self, dyn, q) -> None:
         """Levels without a reference get the current pose (of ``dyn``, updated at q)."""

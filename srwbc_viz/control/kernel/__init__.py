@@ -30,7 +30,7 @@ from srwbc_viz.control.kernel.kinematics import (
     gather_rows,
     task_errors,
 )
-from srwbc_viz.control.kernel.law import apply_B, control_law, forward_dynamics
+from srwbc_viz.control.kernel.law import apply_B, apply_BT, control_law, forward_dynamics
 from srwbc_viz.control.kernel.linalg import (
     RANGE_ATOL,
     cholesky,
@@ -61,6 +61,7 @@ __all__ = [
     "Workspace",
     "activation",
     "apply_B",
+    "apply_BT",
     "cholesky",
     "control_law",
     "decompose",

@@ -8,16 +8,21 @@ from the previous call. A level larger than range(Pᵢ₋₁) (the posture level
 taken most directions) is decomposed in an orthonormal basis of that range: a d-row problem with
 d = rank(Pᵢ₋₁) (≈ n − Σ directions removed above) instead of mᵢ rows.
 
+Pᵢ₋₁ is kept in factored form, Pᵢ₋₁ = I − Σⱼ aⱼ vⱼ vⱼᵀ over the live directions (a > 0) of the
+levels above (the unrolled recursion (18b), the same matrix): a small level needs only
+Ĵ⁰ᵢ Pᵢ₋₁ = Ĵ⁰ᵢ − Σⱼ aⱼ (Ĵ⁰ᵢ vⱼ) vⱼᵀ (2 mᵢ n k products for k live directions instead of the n² of
+each update of an explicit Pᵢ); Pᵢ₋₁ is formed only for a level larger than SMALL_LEVEL.
+
 With activations strictly between 0 and 1, Nᵢ of (18b) is not a projector (Pᵢ can even have small
 negative eigenvalues): the paper's analysis assumes A ∈ {0, 1}, and strict priority below a fading
 level is approximate until the fade ends (see tests/test_control.py).
 
 Level data is stored stacked, level i in rows/columns off[i]:off[i+1] of the workspace:
   sig, act (Σm,)       σᵢ,ₖ descending and aᵢ(σᵢ,ₖ) (17); zero where k ≥ rank
-  Ublk (Σm, Σm)        Uᵢ in the diagonal block of level i
-  V (n, Σm)            Vᵢ in the block's columns
+  UT (Σm, Σm)          Uᵢᵀ in the diagonal block of level i (row o + j: uⱼ)
+  VT (Σm, n)           Vᵢᵀ (row o + j: vⱼ)
   (shaped J̄ᵢ = Uᵢ Aᵢ Σᵢ Vᵢᵀ Lᵀ (18a) is applied in this factored form, never formed)
-  Jsh (n, Σm)          shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)
+  JshT (Σm, n)         (J̄ᵢ^#)ᵀ, shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)
 """
 
 from __future__ import annotations
@@ -59,52 +64,145 @@ def activation(sigma: float, delta: float, width: float, mode: int) -> float:
 
 
 @jit
+def _form_P(VT, act, live, nl, P):
+    r"""P = I − Σₜ aₜ vₜ vₜᵀ over the live directions ``live[:nl]`` (rows of VT), the recursion (18b)
+    unrolled. Row by row with full-length updates (twice the products of the triangle and a mirror,
+    but faster: fixed-length contiguous loops)."""
+    n = P.shape[0]
+    for k in range(n):
+        Pk = P[k]
+        for c in range(n):
+            Pk[c] = 0.0
+        Pk[k] = 1.0
+        for t in range(nl):
+            row = live[t]
+            vt = VT[row]
+            vk = act[row] * vt[k]
+            for c in range(n):
+                Pk[c] -= vk * vt[c]
+
+
+@jit
+def _warm_basis(VT, o, count, live, nl, QT) -> bool:
+    r"""QT[:count] ← an orthonormal basis of (the projector) Pᵢ₋₁ = I − Σₜ vₜ vₜᵀ (live directions, all
+    with a = 1) applied to last call's Vᵢ (rows o:o+count of VT): the range of Pᵢ₋₁ in a basis close to
+    this call's right singular vectors, so that the Jacobi SVD needs few sweeps. One projection, then
+    modified Gram–Schmidt twice; False (basis unusable, take range_basis) if a direction is nearly lost."""
+    n = VT.shape[1]
+    for c in range(count):
+        q = QT[c]
+        for k in range(n):
+            q[k] = VT[o + c, k]
+        for t in range(nl):  # Pᵢ₋₁ q (a projector here: the live directions are orthonormal)
+            vt = VT[live[t]]
+            acc = 0.0
+            for k in range(n):
+                acc += q[k] * vt[k]
+            for k in range(n):
+                q[k] -= acc * vt[k]
+    for _pass in range(2):
+        for c in range(count):
+            q = QT[c]
+            for b in range(c):
+                qb = QT[b]
+                acc = 0.0
+                for k in range(n):
+                    acc += q[k] * qb[k]
+                for k in range(n):
+                    q[k] -= acc * qb[k]
+            acc = 0.0
+            for k in range(n):
+                acc += q[k] * q[k]
+            if acc < 0.25:  # last call's vector lies mostly outside this range
+                return False
+            inv = 1.0 / np.sqrt(acc)
+            for k in range(n):
+                q[k] *= inv
+    return True
+
+
+@jit
 def decompose(w, mode):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
-    Reads M, J, off, delta, width, identity of the workspace ``w``; writes L, Linv, Jsh, Ublk, sig, act, V,
-    rank (see the module docstring) and Rwarm: the left singular vectors of this call, the warm start
-    of the next (the rotations left to do are then small; identity blocks are a valid cold start).
-    ``identity``: per level, whether Jᵢ = I (a posture task over all joints in order); only affects
-    speed: with Pᵢ₋₁ an exact projector, such a level's J̄ᵢ^# = Uᵢ A Uᵢᵀ (below).
+    Reads M, J, off, delta, width, identity of the workspace ``w``; writes L, LinvT, JshT, UT, sig, act,
+    VT, rank (see the module docstring), Rwarm: the left singular vectors of this call (one per row),
+    the warm start of the next (the rotations left to do are then small; identity blocks are a valid cold start), and
+    warm. ``identity``: per level, whether Jᵢ = I (a posture task over all joints in order); only
+    affects speed: with Pᵢ₋₁ an exact projector, such a level's J̄ᵢ^# = Uᵢ A Uᵢᵀ (below).
+
+    A level decomposed in a basis of range(Pᵢ₋₁) is warm-started in one of two ways (``warm``): if
+    Pᵢ₋₁ is a projector of the same rank as at the last call, the basis is that call's Vᵢ projected
+    and re-orthonormalized (no range_basis, and the rows are nearly orthogonal already); otherwise, if
+    range_basis takes the same pivot rows as at the last call (so its basis moved continuously), the
+    Jacobi rotations start from that call's R. Either way the same range and matrix, so the same SVD up
+    to the signs the rotations settle on, with fewer sweeps.
     """
     M, J, off, delta, width, identity = w.M, w.J, w.off, w.delta, w.width, w.identity
-    L, Linv, Jsh, Ublk, sig, act, V, rank, Rwarm = w.L, w.Linv, w.Jsh, w.Ublk, w.sig, w.act, w.V, w.rank, w.Rwarm
+    L, LinvT, JshT, UT, VT, sig, act, rank = w.L, w.LinvT, w.JshT, w.UT, w.VT, w.sig, w.act, w.rank
+    Rwarm, warm, pivots, dims, Jh0, P, live = w.Rwarm, w.warm, w.pivots, w.dims, w.Jh0, w.P, w.live
+    scn = w.sc_nn
+    Z, Ul, Rm, QT, X, S, Lw = scn[0], scn[1], scn[2], scn[3], scn[4], scn[5], scn[6]
+    sv, dots = w.sc_n[0], w.sc_m[0]
+    piv = w.sc_i
     n = M.shape[0]
     r = off.shape[0] - 1
     msum = off[r]
     cholesky(M, L)
-    lower_inverse(L, Linv)
-    LinvT = Linv.T.copy()  # L⁻ᵀ, upper triangular, contiguous rows
+    lower_inverse(L, Lw)
+    for a in range(n):
+        for c in range(n):
+            LinvT[a, c] = Lw[c, a]
     # Ĵ⁰ = J L⁻ᵀ: row a is Σ_k J[a, k] (row k of L⁻ᵀ), over the nonzero entries of J (a task moves
     # only the joints that carry its frame; a posture row has a single one)
-    Jh0 = np.zeros((msum, n))
     for a in range(msum):
+        out = Jh0[a]
+        for c in range(n):
+            out[c] = 0.0
         for k in range(n):
             jak = J[a, k]
             if jak == 0.0:
                 continue
-            for c in range(k, n):
-                Jh0[a, c] += jak * LinvT[k, c]
-    P = np.eye(n)
-    projector = True
-    Ublk[:, :] = 0.0
-    V[:, :] = 0.0
-    sig[:] = 0.0
-    act[:] = 0.0
-    Jsh[:, :] = 0.0
-    w = np.empty(n)
-    vj = np.empty(n)
-    Z = np.empty((n, n))  # rows: L⁻ᵀ vⱼ of the live directions
-    Ul = np.empty((n, n))  # rows: (aⱼ/σⱼ) uⱼ
-    Rm = np.empty((n, n))
-    QT = np.empty((n, n))
-    X = np.empty((n, n))
-    S = np.empty((n, n))
+            row = LinvT[k]  # (zero below the diagonal; full-length loops, see Z below)
+            for c in range(n):
+                out[c] += jak * row[c]
+    for a in range(msum):
+        sig[a] = 0.0
+        act[a] = 0.0
+    nl = 0  # live directions (a > 0) of the levels done so far: rows live[:nl] of VT
+    kept = 0  # of which fully active (a = 1)
+    projector = True  # every live direction so far has a = 1: Pᵢ₋₁ is an orthogonal projector
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
-        d = range_basis(P, QT) if m > SMALL_LEVEL else n
+        large = m > SMALL_LEVEL
+        d = n
+        seeded = False  # QT from last call's Vᵢ: nearly the right singular vectors already
+        warm_R = False  # QT from range_basis with last call's pivots: last call's R is a warm start
+        if large:
+            if warm[i] & 1 and projector and rank[i] == n - nl and n - nl < m:
+                d = n - nl
+                seeded = _warm_basis(VT, o, d, live, nl, QT)
+            if not seeded:
+                _form_P(VT, act, live, nl, P)
+            if not seeded and kept == 0:
+                # no direction above is fully active (e.g. dls): Pᵢ₋₁ has full rank but for accidents,
+                # so decompose all mᵢ rows (range_basis would return d = n; a direction it would drop,
+                # with a residual < RANGE_ATOL, gives a σ below the rank tolerance here)
+                d = n
+            elif not seeded:
+                d = range_basis(P, QT, X, sv, piv)
+                if warm[i] & 2 and d == dims[i] and d < m:
+                    warm_R = True
+                    for c in range(d):
+                        if piv[c] != pivots[i, c]:
+                            warm_R = False
+                            break
+                for c in range(d):
+                    pivots[i, c] = piv[c]
+        for a in range(o, o + m):
+            for b in range(o, o + m):
+                UT[a, b] = 0.0
         p = 0
         if d < m:
             # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
@@ -116,69 +214,129 @@ def decompose(w, mode):
             else:
                 for c in range(d):
                     for k in range(n):
+                        S[c, k] = 0.0
+                    for l in range(n):
+                        qcl = QT[c, l]
+                        for k in range(n):
+                            S[c, k] += qcl * P[l, k]
+            if identity[i]:  # Ĵ⁰ᵢ = L⁻ᵀ: Xᵀ[c, a] = S[c] · (row a of L⁻ᵀ)
+                for c in range(d):
+                    Sc = S[c]
+                    for a in range(m):
+                        row = LinvT[a]
                         acc = 0.0
-                        for l in range(n):
-                            acc += QT[c, l] * P[k, l]
-                        S[c, k] = acc
+                        for k in range(n):
+                            acc += Sc[k] * row[k]
+                        X[c, a] = acc
+            else:
+                for c in range(d):
+                    for a in range(m):
+                        acc = 0.0
+                        for k in range(n):
+                            acc += S[c, k] * Jh0[o + a, k]
+                        X[c, a] = acc
+            if warm_R:  # X ← R₀ᵀ X and R = R₀ (R₀: last call's rotation, in the same basis up to its drift)
+                for c in range(d):
+                    for a in range(m):
+                        S[c, a] = 0.0
+                    for b in range(d):
+                        rcb = Rwarm[o + c, o + b]
+                        for a in range(m):
+                            S[c, a] += rcb * X[b, a]
+                    for b in range(d):
+                        Rm[c, b] = Rwarm[o + c, o + b]
+                for c in range(d):
+                    for a in range(m):
+                        X[c, a] = S[c, a]
+            svd_rows(X, d, m, Rm, sv, warm_R)
             for c in range(d):
-                for a in range(m):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += S[c, k] * Jh0[o + a, k]
-                    X[c, a] = acc
-            svd_rows(X, d, m, Rm, w)
+                for b in range(d):
+                    Rwarm[o + c, o + b] = Rm[c, b]
+            dims[i] = d
             for j in range(d):
-                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
+                if sv[j] <= RANK_RTOL * sv[0] or sv[j] == 0.0:
                     break
-                sig[o + j] = w[j]
+                sig[o + j] = sv[j]
+                inv = 1.0 / sv[j]
                 for a in range(m):
-                    Ublk[o + a, o + j] = X[j, a] / w[j]
+                    UT[o + j, o + a] = X[j, a] * inv
                 for k in range(n):
-                    acc = 0.0
-                    for c in range(d):
-                        acc += QT[c, k] * Rm[c, j]
-                    V[k, o + j] = acc
-                p += 1
-        else:
-            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n, P symmetric); its SVD by rows, Rᵀ Ĵᵢ = Σ Vᵀ, gives Uᵢ = R.
-            for a in range(m):
-                for c in range(n):
-                    acc = 0.0
+                    VT[o + j, k] = 0.0
+                for c in range(d):
+                    rcj = Rm[j, c]
                     for k in range(n):
-                        acc += Jh0[o + a, k] * P[c, k]
-                    X[a, c] = acc
+                        VT[o + j, k] += rcj * QT[c, k]
+                p += 1
+            warm[i] = 1 if seeded else 3
+        else:
+            # X = Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n); its SVD by rows, Rᵀ Ĵᵢ = Σ Vᵀ, gives Uᵢ = R.
+            if large:  # P formed: X[a] = Σ_k Ĵ⁰[a, k] P[k] (P symmetric)
+                for a in range(m):
+                    for c in range(n):
+                        X[a, c] = 0.0
+                    for k in range(n):
+                        jak = Jh0[o + a, k]
+                        if jak == 0.0:  # (a posture row of Ĵ⁰ = L⁻ᵀ is zero left of its diagonal)
+                            continue
+                        for c in range(n):
+                            X[a, c] += jak * P[k, c]
+            else:  # X[a] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
+                for a in range(m):
+                    for c in range(n):
+                        X[a, c] = Jh0[o + a, c]
+                    for t in range(nl):
+                        row = live[t]
+                        acc = 0.0
+                        for k in range(n):
+                            acc += Jh0[o + a, k] * VT[row, k]
+                        dots[t] = acc * act[row]
+                    for t in range(nl):
+                        row = live[t]
+                        coef = dots[t]
+                        for c in range(n):
+                            X[a, c] -= coef * VT[row, c]
             # warm start from last call's rotation R₀: X ← R₀ᵀ X, then U = R₀ G
+            if dims[i] != 0:  # last call was in a basis of range(Pᵢ₋₁): its R is no m × m rotation
+                for a in range(m):
+                    for b in range(m):
+                        Rwarm[o + a, o + b] = 1.0 if a == b else 0.0
             for a in range(m):
                 for c in range(n):
-                    acc = 0.0
-                    for b in range(m):
-                        acc += Rwarm[o + b, o + a] * X[b, c]
-                    S[a, c] = acc
+                    S[a, c] = 0.0
+                for b in range(m):
+                    rba = Rwarm[o + a, o + b]
+                    for c in range(n):
+                        S[a, c] += rba * X[b, c]
                 for b in range(m):
                     Rm[a, b] = Rwarm[o + a, o + b]
             for a in range(m):
                 for c in range(n):
                     X[a, c] = S[a, c]
-            svd_rows(X, m, n, Rm, w, True)
+            svd_rows(X, m, n, Rm, sv, True)
             for a in range(m):
                 for j in range(m):
                     Rwarm[o + a, o + j] = Rm[a, j]
             for j in range(m):
-                if w[j] <= RANK_RTOL * w[0] or w[j] == 0.0:
+                if sv[j] <= RANK_RTOL * sv[0] or sv[j] == 0.0:
                     break
-                sig[o + j] = w[j]
+                sig[o + j] = sv[j]
+                inv = 1.0 / sv[j]
                 for a in range(m):
-                    Ublk[o + a, o + j] = Rm[a, j]
+                    UT[o + j, o + a] = Rm[j, a]
                 for k in range(n):
-                    V[k, o + j] = X[j, k] / w[j]
+                    VT[o + j, k] = X[j, k] * inv
                 p += 1
+            warm[i] = 0
+            dims[i] = 0
+        for j in range(p, m):
+            for k in range(n):
+                VT[o + j, k] = 0.0
         rank[i] = p
         for j in range(p):
             act[o + j] = activation(sig[o + j], delta[i], width[i], mode)
         # Shaped J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ) (18a), over directions with a > 0 (J̄ᵢ = Uᵢ AΣ Vᵢᵀ Lᵀ is
-        # only ever applied in factored form)
-        # Z = L⁻ᵀ Vₗ (the live directions, one contiguous row each) and Uₗ AΣ⁻¹, then
-        # J̄ᵢ^# = Σₜ zₜ (aₜ/σₜ) uₜᵀ, a rank-na update along contiguous rows of Jsh
+        # only ever applied in factored form): Z = L⁻ᵀ Vₗ (the live directions, one contiguous row each)
+        # and Uₗ AΣ⁻¹, then (J̄ᵢ^#)ᵀ = Σₜ (aₜ/σₜ) uₜ zₜᵀ, a rank-na update of contiguous rows of JshT
         na = 0
         for j in range(p):
             aj = act[o + j]
@@ -186,35 +344,35 @@ def decompose(w, mode):
                 continue
             coef = aj / sig[o + j]
             for a in range(m):
-                Ul[na, a] = coef * Ublk[o + a, o + j]
+                Ul[na, a] = coef * UT[o + j, o + a]
             if identity[i] and projector and d < m:
                 # Jᵢ = I and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Uᵢ Σᵢ (no product)
                 for k in range(n):
-                    Z[na, k] = sig[o + j] * Ublk[o + k, o + j]
+                    Z[na, k] = sig[o + j] * UT[o + j, o + k]
             else:
-                for k in range(n):
-                    vj[k] = V[k, o + j]
-                for rr in range(n):  # (L⁻ᵀ v)[rr] = Σ_{k ≥ rr} L⁻ᵀ[rr, k] v[k]
+                vj = VT[o + j]
+                for rr in range(n):  # (L⁻ᵀ v)[rr] = Σ_k L⁻ᵀ[rr, k] v[k] (full rows, zero below the
+                    row = LinvT[rr]  # diagonal: fixed-length loops are faster than the triangle's)
                     acc = 0.0
-                    for k in range(rr, n):
-                        acc += LinvT[rr, k] * vj[k]
+                    for k in range(n):
+                        acc += row[k] * vj[k]
                     Z[na, rr] = acc
             na += 1
-        for rr in range(n):
+        for a in range(m):
+            for k in range(n):
+                JshT[o + a, k] = 0.0
             for t in range(na):
-                z = Z[t, rr]
-                for a in range(m):
-                    Jsh[rr, o + a] += z * Ul[t, a]
-        if i == r - 1:
-            break  # the last Nᵣ is not needed
-        # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ (an orthogonal projector while every activation is 0 or 1)
+                ua = Ul[t, a]
+                for k in range(n):
+                    JshT[o + a, k] += ua * Z[t, k]
+        # (18b): Pᵢ = Pᵢ₋₁ − Vᵢ Aᵢ Vᵢᵀ, kept factored (an orthogonal projector while every a is 0 or 1)
         for j in range(p):
             aj = act[o + j]
             if aj == 0.0:
                 continue
             if aj < 1.0:
                 projector = False
-            for k in range(n):
-                vk = aj * V[k, o + j]
-                for c in range(n):
-                    P[k, c] -= vk * V[c, o + j]
+            else:
+                kept += 1
+            live[nl] = o + j
+            nl += 1

@@ -18,20 +18,21 @@ def differentiate_jsharp(w, dt, rate_limit, has_history):
     Jsh_dot ← Jsh_dot + clip((Jsh − Jsh_prev)/dt − Jsh_dot, ±rate_limit·dt), entry by entry: a jump
     of J̄^# (an SVD discontinuity at a rank change) cannot kick μ by more than rate_limit·dt per
     step. Without history (first step, after a reset) the derivative is zero. Jsh_prev ← Jsh.
+    (All three are stored transposed, as ``JshT``, ``Jsh_prevT``, ``Jsh_dotT``; the rule is entrywise.)
     """
-    Jsh, Jsh_prev, Jsh_dot = w.Jsh, w.Jsh_prev, w.Jsh_dot
-    n, msum = Jsh.shape
+    Jsh, Jsh_prev, Jsh_dot = w.JshT, w.Jsh_prevT, w.Jsh_dotT
+    rows, cols = Jsh.shape
     step = rate_limit * dt
-    for i in range(n):
-        for j in range(msum):
-            if has_history:
-                raw = (Jsh[i, j] - Jsh_prev[i, j]) / dt
-                change = raw - Jsh_dot[i, j]
-                if change > step:
-                    change = step
-                elif change < -step:
-                    change = -step
-                Jsh_dot[i, j] += change
-            else:
-                Jsh_dot[i, j] = 0.0
-            Jsh_prev[i, j] = Jsh[i, j]
+    for i in range(rows):
+        cur, prev, rate = Jsh[i], Jsh_prev[i], Jsh_dot[i]
+        if has_history:
+            for j in range(cols):  # (selects, not branches: the loop vectorizes; NaN passes through)
+                change = (cur[j] - prev[j]) / dt - rate[j]
+                change = step if change > step else change
+                change = -step if change < -step else change
+                rate[j] += change
+                prev[j] = cur[j]
+        else:
+            for j in range(cols):
+                rate[j] = 0.0
+                prev[j] = cur[j]

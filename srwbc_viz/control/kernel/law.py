@@ -19,7 +19,7 @@ import numpy as np
 
 from srwbc_viz.control.kernel.jit import jit
 
-__all__ = ["apply_B", "control_law", "forward_dynamics"]
+__all__ = ["apply_B", "apply_BT", "control_law", "forward_dynamics"]
 
 # Coefficient kinds of level operators Uᵢ diag(c) Uᵢᵀ.
 _LAMBDA, _LAMBDA_PINV, _PROJ, _GAMMA = 0, 1, 2, 3
@@ -43,7 +43,7 @@ def _coeff(kind, s, a):
 def _level_apply(UT, sig, act, o, m, kind, y, out):
     """out[o:o+m] = Uᵢ diag(c) Uᵢᵀ y[o:o+m] (Λᵢ, Λᵢ^#, ΛᵢΛᵢ^# or (J̄ᵢJ̄ᵢ^#)ᵀ, by ``kind``).
 
-    UT: Ublkᵀ (row o + j is uⱼ, contiguous)."""
+    UT: Uᵀ in the level blocks (row o + j is uⱼ, contiguous)."""
     for a in range(m):
         out[o + a] = 0.0
     for j in range(m):
@@ -101,14 +101,46 @@ def _mat2_vec(C, M, x, y, out):
 
 
 @jit
-def _gain_apply(UT, sig, act, o, m, Kbar, y, out, t1):
-    """out[o:o+m] = Kᵢ y with Kᵢ = ΛᵢΛᵢ^# K̄ᵢ ΛᵢΛᵢ^# (gains projected onto controllable directions)."""
-    _level_apply(UT, sig, act, o, m, _PROJ, y, t1)
+def _mat2_vec2(C, M, x1, y1, x2, y2, out1, out2):
+    r"""out1 = C x1 + M y1 and out2 = C x2 + M y2 in one pass over C and M (as _mat2_vec)."""
+    n = M.shape[0]
+    for k in range(n):
+        out1[k] = 0.0
+        out2[k] = 0.0
+    for c in range(n):
+        x1c, y1c, x2c, y2c = x1[c], y1[c], x2[c], y2[c]
+        for k in range(n):
+            ckc = C[k, c]
+            mck = M[c, k]
+            out1[k] += ckc * x1c + mck * y1c
+            out2[k] += ckc * x2c + mck * y2c
+
+
+@jit
+def _rows_dot(AT, o, m, x, out):
+    """out[o + a] = AT[o + a, :] · x for a < m (= Aᵀ x over a level's columns of A)."""
+    n = AT.shape[1]
     for a in range(m):
         s = 0.0
-        for b in range(m):
-            s += Kbar[o + a, o + b] * t1[o + b]
+        for k in range(n):
+            s += AT[o + a, k] * x[k]
         out[o + a] = s
+
+
+@jit
+def _gain_apply(UT, sig, act, o, m, Kbar, diagonal, y, out, t1):
+    """out[o:o+m] = Kᵢ y with Kᵢ = ΛᵢΛᵢ^# K̄ᵢ ΛᵢΛᵢ^# (gains projected onto controllable directions);
+    ``diagonal``: K̄ᵢ is diagonal (an m-long product instead of m²)."""
+    _level_apply(UT, sig, act, o, m, _PROJ, y, t1)
+    if diagonal:
+        for a in range(m):
+            out[o + a] = Kbar[o + a, o + a] * t1[o + a]
+    else:
+        for a in range(m):
+            s = 0.0
+            for b in range(m):
+                s += Kbar[o + a, o + b] * t1[o + b]
+            out[o + a] = s
     for a in range(m):
         t1[o + a] = out[o + a]
     _level_apply(UT, sig, act, o, m, _PROJ, t1, out)
@@ -121,17 +153,49 @@ def apply_B(J, Jsh, off, y, z):
     T is unit lower block-triangular with blocks Jᵢ J̄ⱼ^#, so T z = y gives
     zᵢ = yᵢ − Jᵢ Σ_{j<i} J̄ⱼ^# zⱼ (the recursion in the proof of Proposition 1). Algorithm 1 forms
     the same B explicitly (``srwbc_viz.control.transform.algorithm1``); the control law only ever
-    needs B times a vector.
+    needs B times a vector. Jsh: J̄^# (n, Σm).
     """
-    _apply_BT(J, Jsh.T.copy(), off, y, z)
+    apply_BT(J, Jsh.T.copy(), off, y, z, np.empty(J.shape[1]))
 
 
 @jit
-def _apply_BT(J, JT, off, y, z):
-    """z = B y as in apply_B, with JT = J̄^#ᵀ (Σm, n) (contiguous rows)."""
+def _apply_BT2(J, JT, off, y1, z1, y2, z2, acc1, acc2):
+    """z1 = B y1 and z2 = B y2 as in apply_BT, in one pass over J and J̄^#ᵀ."""
     n = J.shape[1]
     r = off.shape[0] - 1
-    acc = np.zeros(n)
+    for k in range(n):
+        acc1[k] = 0.0
+        acc2[k] = 0.0
+    for i in range(r):
+        o = off[i]
+        m = off[i + 1] - o
+        for a in range(m):
+            s1 = y1[o + a]
+            s2 = y2[o + a]
+            for k in range(n):
+                jak = J[o + a, k]
+                s1 -= jak * acc1[k]
+                s2 -= jak * acc2[k]
+            z1[o + a] = s1
+            z2[o + a] = s2
+        if i == r - 1:
+            break
+        for a in range(m):
+            za1 = z1[o + a]
+            za2 = z2[o + a]
+            for k in range(n):
+                jt = JT[o + a, k]
+                acc1[k] += jt * za1
+                acc2[k] += jt * za2
+
+
+@jit
+def apply_BT(J, JT, off, y, z, acc):
+    """z = B y as in apply_B, with JT = J̄^#ᵀ (Σm, n) (contiguous rows); acc: scratch (n,)."""
+    n = J.shape[1]
+    r = off.shape[0] - 1
+    for k in range(n):
+        acc[k] = 0.0
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
@@ -140,6 +204,8 @@ def _apply_BT(J, JT, off, y, z):
             for k in range(n):
                 s -= J[o + a, k] * acc[k]
             z[o + a] = s
+        if i == r - 1:
+            break  # the last level's J̄^# z is not needed
         for a in range(m):
             za = z[o + a]
             for k in range(n):
@@ -166,24 +232,28 @@ def control_law(w, dq, nsc):
     workspace ``w``; writes τ to ``w.tau`` (n,), Fᵢ,ctrl + ((μ − μ̄)v)ᵢ to ``w.F`` (Σm,) and ẋ − ẋ_des
     to ``w.xdt``.
     """
-    M, C, g, J, Jdot, off, L, V = w.M, w.C, w.g, w.J, w.Jdot, w.off, w.L, w.V
-    Jsh, Jsh_dot, Ublk, sig, act, xerr = w.Jsh, w.Jsh_dot, w.Ublk, w.sig, w.act, w.xerr
+    M, C, g, J, Jdot, off, L, VT = w.M, w.C, w.g, w.J, w.Jdot, w.off, w.L, w.VT
+    JT, JdT, UT, sig, act, xerr = w.JshT, w.Jsh_dotT, w.UT, w.sig, w.act, w.xerr
     xd_des, xdd_des, Kbar, Dbar, ff_on, dyn_on = w.xd_des, w.xdd_des, w.Kbar, w.Dbar, w.ff_on, w.dyn_on
-    tau, F, xdt, fext, tau_ext = w.tau, w.F, w.xdt, w.fext, w.tau_ext
+    tau, F, xdt, fext, tau_ext, diag_gains = w.tau, w.F, w.xdt, w.fext, w.tau_ext, w.diag_gains
     n = M.shape[0]
     r = off.shape[0] - 1
     msum = off[r]
-    # transposed copies: every level operator below reads uⱼ, J̄^# and d/dt J̄^# columns as rows
-    UT = Ublk.T.copy()
-    JT = Jsh.T.copy()
-    JdT = Jsh_dot.T.copy()
-    t1 = np.empty(n)
-    t2 = np.empty(n)
-    t3 = np.empty(n)
-    tm = np.empty(msum)
-    tm2 = np.empty(msum)
-    fx = fext.copy()
-    if nsc:
+    sn, sm = w.sc_n, w.sc_m
+    t1, t2, t3, t4, t5, t6, w_acc, wd_acc = sn[0], sn[1], sn[2], sn[3], sn[4], sn[5], sn[6], sn[7]
+    wv = t1
+    tm, tm2, fx, xdot, v, Tdv, BTdv, kx = sm[0], sm[1], sm[2], sm[3], sm[4], sm[5], sm[6], sm[7]
+    dx, xdd_ref, B_ref, mu_v, lam_arg, mu_arg = sm[8], sm[9], sm[10], sm[11], sm[12], sm[13]
+    # Without external forces every F^ext and τ^ext term is zero (and so is (30)): skip them.
+    forces = False
+    for a in range(msum):
+        fx[a] = fext[a]
+        if fext[a] != 0.0:
+            forces = True
+    for k in range(n):
+        if tau_ext[k] != 0.0:
+            forces = True
+    if nsc and forces:
         o = off[r - 1]
         for k in range(n):
             fx[o + k] = tau_ext[k]
@@ -197,7 +267,6 @@ def control_law(w, dq, nsc):
                     s += J[oi + a, k] * tm[oi + a]
                 fx[o + k] -= s
 
-    xdot = np.empty(msum)
     for a in range(msum):
         s = 0.0
         for k in range(n):
@@ -207,10 +276,9 @@ def control_law(w, dq, nsc):
         xdt[a] = xdot[a] - xd_des[a]
 
     # v = B ẋ, with the running sums Σⱼ<ᵢ J̄ⱼ^# vⱼ and Σⱼ<ᵢ d/dt J̄ⱼ^# vⱼ for Ṫ v.
-    v = np.empty(msum)
-    Tdv = np.empty(msum)
-    w_acc = np.zeros(n)
-    wd_acc = np.zeros(n)
+    for k in range(n):
+        w_acc[k] = 0.0
+        wd_acc[k] = 0.0
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
@@ -227,67 +295,76 @@ def control_law(w, dq, nsc):
             for k in range(n):
                 w_acc[k] += JT[o + a, k] * va
                 wd_acc[k] += JdT[o + a, k] * va
-    Bdot_xdot = np.empty(msum)
-    _apply_BT(J, JT, off, Tdv, Bdot_xdot)
-    for a in range(msum):
-        Bdot_xdot[a] = -Bdot_xdot[a]
+    # the running sums end as J̄^# v and d/dt J̄^# v: (μ v)ᵢ = J̄ᵢ^#ᵀ (C J̄^# v + M d/dt J̄^# v)
 
-    # ẍ_ref (24) for every level but the last, then Σⱼ<ᵢ Bᵢⱼ ẍⱼ,ref.
-    kx = np.empty(msum)
-    dx = np.empty(msum)
-    xdd_ref = np.zeros(msum)
+    # Per level: K x̃, D ẋ̃; μᵢ ẋ̃ᵢ for (24); and (μ v)ᵢ + μᵢ(· − vᵢ ...) = J̄ᵢ^#ᵀ(C (J̄^#v + J̄ᵢ^# yᵢ) +
+    # M (d/dt J̄^#v + d/dt J̄ᵢ^# yᵢ)) with yᵢ the argument of μᵢ in Fᵢ (the diagonal block μ̄ᵢvᵢ leaves
+    # τ_μ); both μ products of a level in one pass over C and M.
+    for a in range(msum):
+        xdd_ref[a] = 0.0
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
-        _gain_apply(UT, sig, act, o, m, Kbar, xerr, kx, tm)
-        _gain_apply(UT, sig, act, o, m, Dbar, xdt, dx, tm)
+        for a in range(m):
+            ma = -v[o + a]
+            if ff_on[i]:
+                ma += xd_des[o + a]
+            if dyn_on[i] and i > 0:
+                ma += v[o + a] - xdot[o + a]
+            mu_arg[o + a] = ma
+        _gain_apply(UT, sig, act, o, m, Kbar, diag_gains[i], xerr, kx, tm)
+        _gain_apply(UT, sig, act, o, m, Dbar, diag_gains[i], xdt, dx, tm)
+        _rows_combination(JT, o, m, mu_arg, t3)
+        _rows_combination(JdT, o, m, mu_arg, t4)
+        for k in range(n):
+            t3[k] += w_acc[k]
+            t4[k] += wd_acc[k]
         if i == r - 1:
+            _mat2_vec(C, M, t3, t4, t5)
+            _rows_dot(JT, o, m, t5, mu_v)
             break
-        _mu_apply(M, C, JT, JdT, o, m, xdt, tm2, t1, t2, t3)
+        _rows_combination(JT, o, m, xdt, t1)
+        _rows_combination(JdT, o, m, xdt, t2)
+        _mat2_vec2(C, M, t1, t2, t3, t4, t6, t5)
+        _rows_dot(JT, o, m, t6, tm2)
+        _rows_dot(JT, o, m, t5, mu_v)
+        # ẍ_ref (24)
         for a in range(m):
             tm[o + a] = fx[o + a] - tm2[o + a] - dx[o + a] - kx[o + a]
         _level_apply(UT, sig, act, o, m, _LAMBDA_PINV, tm, xdd_ref)
         for a in range(m):
             xdd_ref[o + a] += xdd_des[o + a]
-    B_ref = np.empty(msum)
-    _apply_BT(J, JT, off, xdd_ref, B_ref)
+    # Σⱼ<ᵢ Bᵢⱼ ẍⱼ,ref = (B ẍ_ref)ᵢ − ẍᵢ,ref and (Ḃ ẋ) = −B Ṫ v, in one pass
+    _apply_BT2(J, JT, off, xdd_ref, B_ref, Tdv, BTdv, t1, t2)
 
-    # (μ v) stacked: J̄^#ᵀ (C J̄^# v + M d/dt J̄^# v); the running sums above end as J̄^# v, d/dt J̄^# v.
-    _mat2_vec(C, M, w_acc, wd_acc, t1)
-    mu_v = np.empty(msum)
-    for a in range(msum):
-        s = 0.0
-        for k in range(n):
-            s += JT[a, k] * t1[k]
-        mu_v[a] = s
-
-    lam_arg = np.empty(msum)
-    mu_arg = np.empty(msum)
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
+        if ff_on[i] or (dyn_on[i] and i > 0):
+            for a in range(m):
+                la = 0.0
+                if ff_on[i]:
+                    la += xdd_des[o + a]
+                if dyn_on[i] and i > 0:
+                    la += (B_ref[o + a] - xdd_ref[o + a]) - BTdv[o + a]
+                lam_arg[o + a] = la
+            _level_apply(UT, sig, act, o, m, _LAMBDA, lam_arg, tm)
+        else:  # Λᵢ·0 (an impedance-only level)
+            for a in range(m):
+                tm[o + a] = 0.0
         for a in range(m):
-            la = 0.0
-            ma = -v[o + a]  # μᵢ(· − vᵢ): the diagonal block μ̄ᵢvᵢ leaves τ_μ
-            if ff_on[i]:
-                la += xdd_des[o + a]
-                ma += xd_des[o + a]
-            if dyn_on[i] and i > 0:
-                la += (B_ref[o + a] - xdd_ref[o + a]) + Bdot_xdot[o + a]
-                ma += v[o + a] - xdot[o + a]
-            lam_arg[o + a] = la
-            mu_arg[o + a] = ma
-        _level_apply(UT, sig, act, o, m, _LAMBDA, lam_arg, tm)
-        _mu_apply(M, C, JT, JdT, o, m, mu_arg, tm2, t1, t2, t3)
-        _level_apply(UT, sig, act, o, m, _GAMMA, fx, lam_arg)
-        for a in range(m):
-            s = 0.0
-            for k in range(n):
-                s += JT[o + a, k] * tau_ext[k]
-            F[o + a] = tm[o + a] + tm2[o + a] + mu_v[o + a] - kx[o + a] - dx[o + a] + lam_arg[o + a] - s
+            F[o + a] = tm[o + a] + mu_v[o + a] - kx[o + a] - dx[o + a]
+        if forces:
+            _level_apply(UT, sig, act, o, m, _GAMMA, fx, lam_arg)
+            for a in range(m):
+                s = 0.0
+                for k in range(n):
+                    s += JT[o + a, k] * tau_ext[k]
+                F[o + a] += lam_arg[o + a] - s
 
     # τ = g + Σᵢ J̄ᵢᵀ Fᵢ = g + L Σᵢ Vᵢ AΣ Uᵢᵀ Fᵢ
-    wv = np.zeros(n)
+    for k in range(n):
+        wv[k] = 0.0
     for i in range(r):
         o = off[i]
         m = off[i + 1] - o
@@ -300,7 +377,7 @@ def control_law(w, dq, nsc):
                 s += UT[o + j, o + a] * F[o + a]
             s *= c
             for k in range(n):
-                wv[k] += V[k, o + j] * s
+                wv[k] += VT[o + j, k] * s
     for k in range(n):
         s = g[k]
         for c in range(k + 1):

@@ -60,33 +60,38 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 
 @jit
-def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarray, warm: bool = False) -> None:
+def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarray, warm: bool = False) -> None:
     """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
 
     Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
-    A = R diag(s) Ṽᵀ. On return A[:count, :length] holds Rᵀ A (row k = s[k] ṽₖᵀ), R[:count, :count]
-    the orthogonal R and s[:count] the row norms, sorted by descending s. With ``warm``, R holds an
-    orthogonal R₀ on entry and A is taken as R₀ᵀ A₀ (already rotated): the result is R = R₀ G. One-sided Jacobi has high
+    A = R diag(s) Ṽᵀ. On return A[:count, :length] holds Rᵀ A (row k = s[k] ṽₖᵀ), RT[:count, :count]
+    the transpose of the orthogonal R (row k of RT is column k of R: the left singular vector of s[k])
+    and s[:count] the row norms, sorted by descending s. With ``warm``, RT holds an orthogonal R₀ᵀ on
+    entry and A is taken as R₀ᵀ A₀ (already rotated): the result is R = R₀ G. One-sided Jacobi has high
     relative accuracy: small singular values and their vectors are as exact as the data allow (no Gram
-    matrix). Rows are contiguous, so every inner loop runs over contiguous memory.
+    matrix). Both A and RT are rotated by rows, so every inner loop runs over contiguous memory.
     """
     if not warm:
         for i in range(count):
             for j in range(count):
-                R[i, j] = 1.0 if i == j else 0.0
+                RT[i, j] = 1.0 if i == j else 0.0
     for _sweep in range(60):
         # squared row norms, recomputed each sweep and updated exactly by each rotation in between
         for j in range(count):
+            Aj = A[j]
             acc = 0.0
             for k in range(length):
-                acc += A[j, k] * A[j, k]
+                acc += Aj[k] * Aj[k]
             s[j] = acc
         rotated = False
         for p in range(count - 1):
+            Ap = A[p]
+            Rp = RT[p]
             for q in range(p + 1, count):
+                Aq = A[q]
                 gamma = 0.0
                 for k in range(length):
-                    gamma += A[p, k] * A[q, k]
+                    gamma += Ap[k] * Aq[k]
                 alpha = s[p]
                 beta = s[q]
                 if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
@@ -99,23 +104,25 @@ def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarra
                 c = 1.0 / np.sqrt(1.0 + t * t)
                 sn = c * t
                 for k in range(length):
-                    ap = A[p, k]
-                    aq = A[q, k]
-                    A[p, k] = c * ap - sn * aq
-                    A[q, k] = sn * ap + c * aq
+                    ap = Ap[k]
+                    aq = Aq[k]
+                    Ap[k] = c * ap - sn * aq
+                    Aq[k] = sn * ap + c * aq
+                Rq = RT[q]
                 for k in range(count):
-                    rp = R[k, p]
-                    rq = R[k, q]
-                    R[k, p] = c * rp - sn * rq
-                    R[k, q] = sn * rp + c * rq
+                    rp = Rp[k]
+                    rq = Rq[k]
+                    Rp[k] = c * rp - sn * rq
+                    Rq[k] = sn * rp + c * rq
                 s[p] = alpha - t * gamma
                 s[q] = beta + t * gamma
         if not rotated:
             break
     for j in range(count):
+        Aj = A[j]
         norm = 0.0
         for k in range(length):
-            norm += A[j, k] * A[j, k]
+            norm += Aj[k] * Aj[k]
         s[j] = np.sqrt(norm)
     for i in range(count):  # selection sort, descending (count ≤ n is small)
         best = i
@@ -131,22 +138,25 @@ def svd_rows(A: np.ndarray, count: int, length: int, R: np.ndarray, s: np.ndarra
                 A[i, k] = A[best, k]
                 A[best, k] = tmp
             for k in range(count):
-                tmp = R[k, i]
-                R[k, i] = R[k, best]
-                R[k, best] = tmp
+                tmp = RT[i, k]
+                RT[i, k] = RT[best, k]
+                RT[best, k] = tmp
 
 
 @jit
-def range_basis(P: np.ndarray, QT: np.ndarray) -> int:
+def range_basis(P: np.ndarray, QT: np.ndarray, Rw: np.ndarray, norms: np.ndarray, pivots: np.ndarray) -> int:
     """Orthonormal rows QT[:d] spanning the range of the symmetric matrix P; returns d (its rank).
 
     Pivoted modified Gram–Schmidt on the rows of P (rank-revealing): repeatedly take the row with
     the largest residual, normalise it, remove it from the others; stop when every residual is below
     RANGE_ATOL (P is dimensionless, eigenvalues ≤ 1; exactly removed directions leave ~1e-15).
+    pivots[:d] receives the rows taken, in order (the basis varies continuously with P while they stay
+    the same). Rw (n, n) and norms (n,) are scratch.
     """
     n = P.shape[0]
-    Rw = P.copy()
-    norms = np.empty(n)
+    for i in range(n):
+        for k in range(n):
+            Rw[i, k] = P[i, k]
     for i in range(n):
         acc = 0.0
         for k in range(n):
@@ -160,6 +170,7 @@ def range_basis(P: np.ndarray, QT: np.ndarray) -> int:
                 best = i
         if norms[best] <= RANGE_ATOL * RANGE_ATOL:
             break
+        pivots[d] = best
         for k in range(n):
             QT[d, k] = Rw[best, k]
         for c in range(d):  # re-orthogonalise ("twice is enough"): P may have tiny eigenvalues
@@ -174,14 +185,18 @@ def range_basis(P: np.ndarray, QT: np.ndarray) -> int:
         inv = 1.0 / np.sqrt(acc)
         for k in range(n):
             QT[d, k] *= inv
+        q = QT[d]
         for i in range(n):
+            row = Rw[i]
             acc = 0.0
             for k in range(n):
-                acc += Rw[i, k] * QT[d, k]
-            norms[i] = 0.0
+                acc += row[k] * q[k]
+            nrm = 0.0  # (a local sum: accumulating into norms[i] in the loop kept it from vectorizing, 3× slower)
             for k in range(n):
-                Rw[i, k] -= acc * QT[d, k]
-                norms[i] += Rw[i, k] * Rw[i, k]
+                x = row[k] - acc * q[k]
+                row[k] = x
+                nrm += x * x
+            norms[i] = nrm
         d += 1
     return d
 

@@ -60,15 +60,29 @@ LAYOUT: tuple[Field, ...] = (
     Field("tau_ext", "f8", ("n",), "τ^ext: external joint torques"),
     Field("Kbar", "f8", ("m", "m"), "K̄ᵢ in the diagonal blocks"),
     Field("Dbar", "f8", ("m", "m"), "D̄ᵢ in the diagonal blocks"),
-    # ---- decomposition (8), (17), (18)
+    Field("diag_gains", "i8", ("r",), "1 where K̄ᵢ and D̄ᵢ are both diagonal"),
+    # ---- decomposition (8), (17), (18); matrices with a column per direction or coordinate are stored
+    # transposed (one contiguous row each: the kernels' inner loops run along rows)
     Field("L", "f8", ("n", "n"), "Cholesky factor, M = L Lᵀ"),
-    Field("Linv", "f8", ("n", "n"), "L⁻¹"),
-    Field("Jsh", "f8", ("n", "m"), "shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a), level i in its columns"),
-    Field("Jsh_prev", "f8", ("n", "m"), "J̄^# of the previous step (numerical derivative)"),
-    Field("Jsh_dot", "f8", ("n", "m"), "rate-limited d/dt J̄^# (Remark 2)"),
-    Field("Ublk", "f8", ("m", "m"), "Uᵢ in the diagonal block of level i"),
-    Field("V", "f8", ("n", "m"), "Vᵢ in the columns of level i"),
-    Field("Rwarm", "f8", ("m", "m"), "previous left singular vectors (warm start of the Jacobi SVD)"),
+    Field("LinvT", "f8", ("n", "n"), "L⁻ᵀ (upper triangular)"),
+    Field("JshT", "f8", ("m", "n"), "(J̄^#)ᵀ: row a is column a of the shaped J̄ᵢ^# = L⁻ᵀ Vᵢ Aᵢ Σᵢ⁻¹ Uᵢᵀ (18a)"),
+    Field("Jsh_prevT", "f8", ("m", "n"), "(J̄^#)ᵀ of the previous step (numerical derivative)"),
+    Field("Jsh_dotT", "f8", ("m", "n"), "(d/dt J̄^#)ᵀ, rate-limited (Remark 2)"),
+    Field("UT", "f8", ("m", "m"), "Uᵢᵀ in the diagonal block of level i: row o + j is uⱼ"),
+    Field("VT", "f8", ("m", "n"), "Vᵢᵀ: row o + j is vⱼ"),
+    Field("Rwarm", "f8", ("m", "m"), "previous left singular vectors, one per row (warm start of the Jacobi SVD)"),
+    Field("warm", "i8", ("r",), "per level: 1 if its last call's Vᵢ may seed its basis of range(Pᵢ₋₁); +2 if "
+          "that call took range_basis' basis (pivots, dims: a warm start for the same pivots)"),
+    Field("pivots", "i8", ("r", "n"), "range_basis' pivot rows of each level's last call"),
+    Field("dims", "i8", ("r",), "d = rank(Pᵢ₋₁) of each level's last call in a basis of range(Pᵢ₋₁) (else 0)"),
+    # ---- scratch of the decomposition and the control law (allocated once)
+    Field("Jh0", "f8", ("m", "n"), "scratch: Ĵ⁰ = J L⁻ᵀ"),
+    Field("P", "f8", ("n", "n"), "scratch: Pᵢ₋₁ = L⁻¹ Nᵢ₋₁ L, formed for a level larger than SMALL_LEVEL"),
+    Field("sc_nn", "f8", (7, "n", "n"), "scratch matrices (n, n) of the decomposition"),
+    Field("sc_n", "f8", (8, "n"), "scratch vectors (n,)"),
+    Field("sc_m", "f8", (16, "m"), "scratch vectors (Σm,)"),
+    Field("live", "i8", ("m",), "scratch: stacked index of each live direction (a > 0) of the levels above"),
+    Field("sc_i", "i8", ("n",), "scratch integers (n,)"),
     # ---- hierarchy layout (set once)
     Field("off", "i8", ("r+1",), "level offsets into the stacked coordinates"),
     Field("kind", "i8", ("r",), "kernel kind of each level (KIND_* of kinematics; KIND_OTHER: Python)"),
