@@ -1,0 +1,121 @@
+"""The kernels' fast paths against the plain computation they replace.
+
+The decomposition takes shortcuts that only change how fast it is: Pᵢ₋₁ kept factored, the posture level's
+basis of range(Pᵢ₋₁) seeded from its last singular vectors or its Jacobi rotations warm-started from the
+last call, all rows decomposed when no direction above is fully active, diagonal gains applied as
+diagonals. Each must give what the direct computation gives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from srwbc_viz.bench import moving_trajectory
+from srwbc_viz.control import TRANSITION_MODES, kernel
+
+MODES = ("smooth", "hard", "dls")
+
+
+def reference_decomposition(J, M, off, delta, width, mode):
+    """(8), (17), (18) in NumPy, level by level as the paper writes them: Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, its SVD
+    (LAPACK), rank at RANK_RTOL, shaped J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ, Pᵢ = Pᵢ₋₁ − Vᵢ A Vᵢᵀ."""
+    n = M.shape[0]
+    L = np.linalg.cholesky(M)
+    LinvT = np.linalg.inv(L).T
+    P = np.eye(n)
+    sig, act, rank, Jsh = np.zeros(off[-1]), np.zeros(off[-1]), [], np.zeros((n, off[-1]))
+    for i in range(len(off) - 1):
+        s = slice(off[i], off[i + 1])
+        U, sv, Vt = np.linalg.svd(J[s] @ LinvT @ P, full_matrices=False)
+        p = int(np.count_nonzero(sv > kernel.RANK_RTOL * sv[0])) if sv[0] > 0 else 0
+        a = np.array([kernel.activation(x, delta[i], width[i], TRANSITION_MODES[mode]) for x in sv[:p]])
+        sig[off[i]:off[i] + p], act[off[i]:off[i] + p] = sv[:p], a
+        rank.append(p)
+        V = Vt[:p].T
+        Jsh[:, s] = LinvT @ V @ np.diag(a / sv[:p]) @ U[:, :p].T
+        P = P - V @ np.diag(a) @ V.T
+    return sig, act, np.array(rank), Jsh
+
+
+def assert_same_decomposition(d, sig, act, rank, Jsh, tol=1e-9):
+    assert np.array_equal(d.rank, rank), (d.rank, rank)
+    for i in range(d.levels):
+        s = slice(d.off[i], d.off[i + 1])
+        scale = np.abs(sig[s]).max() + 1e-300
+        assert np.abs(d.sig[s] - sig[s]).max() <= tol * scale, i
+    assert np.abs(d.act - act).max() <= tol
+    assert np.abs(d.Jsharp_all - Jsh).max() <= tol * (np.abs(Jsh).max() + 1.0)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_decomposition_equals_a_plain_numpy_reference(make_controller, random_states, mode):
+    """At random and near-singular states, with the paper's thresholds and with wide activation ramps
+    (fractional activations on several levels, so Pᵢ₋₁ is no projector): σ, activations, ranks and
+    the shaped J̄^# of the kernel equal those of the NumPy reference."""
+    for tasks in (None, {name: {"activation_width_ratio": 0.9, "max_reflected_inertia": mri}
+                         for name, mri in (("right_tcp_orientation", 0.5), ("left_tcp_orientation", 0.5),
+                                           ("right_tcp_position", 8.0), ("posture", 3.0))}):
+        ctrl = make_controller(tasks=tasks, transition=mode)
+        fractional = 0
+        for q, _dq in random_states:
+            d = ctrl.decompose_at(q)
+            a = d.act[d.sig > 0]
+            fractional += bool(np.any((a > 0) & (a < 1)))
+            ref = reference_decomposition(d.J, d.M, d.off, ctrl.thresholds, ctrl.workspace.width, mode)
+            assert_same_decomposition(d, *ref)
+        if tasks is not None and mode != "hard":
+            assert fractional >= 4  # the non-projector paths ran
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_warm_started_steps_equal_cold_decompositions(make_controller, robot, mode):
+    """Along the bench's moving trajectory with a task disabled and enabled again: the decomposition of
+    each step (warm starts: the seeded posture basis, rotations from the last call) equals a cold one
+    at the same state (``decompose_at``: identity start, range_basis), and the reference. Both warm
+    paths are taken along the way."""
+    ctrl = make_controller(transition=mode)
+    last = len(ctrl.tasks) - 1
+    warm = {1: 0, 3: 0}
+    for k, (t, q, dq) in enumerate(moving_trajectory(robot.q_home, 1200)):
+        if k == 200:
+            ctrl.set_enabled("left_tcp_orientation", False)
+        if k == 700:
+            ctrl.set_enabled("left_tcp_orientation", True)
+        before = int(ctrl.workspace.warm[last])
+        ctrl.step(q, dq, t)
+        if before in warm and ctrl.workspace.dims[last] > 0:
+            warm[before] += 1
+        if k % 25:
+            continue
+        d = ctrl.decomposition()
+        cold = ctrl.decompose_at(q)
+        assert_same_decomposition(d, cold.sig, cold.act, cold.rank, cold.Jsharp_all)
+        ref = reference_decomposition(d.J, d.M, d.off, ctrl.thresholds, ctrl.workspace.width, mode)
+        assert_same_decomposition(d, *ref)
+    if mode == "dls":
+        assert warm == {1: 0, 3: 0}  # no direction fully active: the posture level takes all its rows
+    else:
+        assert warm[1] > 100 and (mode == "hard" or warm[3] > 100), warm
+
+
+def test_diagonal_gains_path_equals_the_full_product(make_controller, robot):
+    """K̄ᵢ, D̄ᵢ applied as diagonals (``diag_gains``) give the torques of the full m×m products."""
+    fast, full = make_controller(), make_controller()
+    assert np.all(fast.workspace.diag_gains == 1)
+    full.workspace.diag_gains[:] = 0
+    rng = np.random.default_rng(3)
+    for t, q, dq in moving_trajectory(robot.q_home, 60):
+        f_ext = rng.normal(0, 5.0, fast.msum)
+        a = fast.step(q, dq, t, f_ext=f_ext).tau
+        b = full.step(q, dq, t, f_ext=f_ext).tau
+        assert np.allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+
+def test_set_gains_marks_a_full_matrix(make_controller):
+    """A non-diagonal K̄ᵢ turns the diagonal shortcut off for its level (and only there)."""
+    ctrl = make_controller()
+    i = ctrl.index("right_tcp_position")
+    ctrl.set_gains(i, stiffness=[[1000.0, 50.0, 0.0], [50.0, 1000.0, 0.0], [0.0, 0.0, 1000.0]])
+    assert ctrl.workspace.diag_gains[i] == 0
+    assert np.all(np.delete(ctrl.workspace.diag_gains, i) == 1)
