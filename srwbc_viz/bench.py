@@ -28,7 +28,7 @@ from srwbc_viz.control import (
 from srwbc_viz.model import RobotModel
 
 __all__ = ["SCALING_ROBOTS", "ScalingRobot", "StealMeter", "bench_controller", "bench_headless", "bench_loop",
-           "bench_scaling", "moving_trajectory", "scaling_controller", "stats"]
+           "bench_scaling", "example_robot_data_dir", "moving_trajectory", "scaling_controller", "stats"]
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -268,7 +268,7 @@ _PLATFORM_JOINTS = ("platform_x", "platform_y", "platform_yaw")
 _PROVISIONAL_ARMATURE = 0.05  # [kg m² or kg] on every joint without one (a wrist's own inertia is ~1e-3)
 
 
-def _example_robot_data() -> Path | None:
+def example_robot_data_dir() -> Path | None:
     """The robots folder of a pip-installed example-robot-data (a bench/test dependency), or None."""
     for p in sys.path:
         robots = Path(p or ".") / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
@@ -313,7 +313,7 @@ def scaling_controller(robot: ScalingRobot, robots_dir: Path | None = None):
         default = RobotModel(load_robot())
         model, q_home = default.pin_model, default.q_home
     else:
-        model = pin.buildModelFromUrdf(str((robots_dir or _example_robot_data()) / robot.urdf))
+        model = pin.buildModelFromUrdf(str((robots_dir or example_robot_data_dir()) / robot.urdf))
         supported = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
                      "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
         lock = [j for j in range(1, model.njoints)
@@ -356,7 +356,7 @@ def bench_scaling(steps: int = 2000) -> dict:
     """``Controller.step`` (smooth) along a moving trajectory for each of SCALING_ROBOTS, and the exponent
     k of a least-squares fit of log(median) = k log(n) + c. Robots whose package is not installed are
     skipped (and listed under ``skipped``)."""
-    robots_dir = _example_robot_data()
+    robots_dir = example_robot_data_dir()
     out: dict = {"robots": {}, "skipped": {}}
     for robot in SCALING_ROBOTS:
         if robot.urdf is not None and robots_dir is None:

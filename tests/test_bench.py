@@ -7,7 +7,7 @@ import pytest
 
 from srwbc_viz import bench
 
-needs_robots = pytest.mark.skipif(bench._example_robot_data() is None,
+needs_robots = pytest.mark.skipif(bench.example_robot_data_dir() is None,
                                   reason="example-robot-data is not installed (a test/bench dependency)")
 
 
@@ -28,7 +28,7 @@ def test_scaling_robot_starts_with_every_level_fully_active(robot):
 
 def test_bench_scaling_skips_robots_whose_package_is_missing(monkeypatch):
     """Without example-robot-data the bench times the default robot alone and says why the others are missing."""
-    monkeypatch.setattr(bench, "_example_robot_data", lambda: None)
+    monkeypatch.setattr(bench, "example_robot_data_dir", lambda: None)
     out = bench.bench_scaling(steps=20)
     assert list(out["robots"]) == ["default"]
     assert set(out["skipped"]) == {r.name for r in bench.SCALING_ROBOTS if r.urdf is not None}

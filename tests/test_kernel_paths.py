@@ -119,3 +119,39 @@ def test_set_gains_marks_a_full_matrix(make_controller):
     ctrl.set_gains(i, stiffness=[[1000.0, 50.0, 0.0], [50.0, 1000.0, 0.0], [0.0, 0.0, 1000.0]])
     assert ctrl.workspace.diag_gains[i] == 0
     assert np.all(np.delete(ctrl.workspace.diag_gains, i) == 1)
+
+
+def test_placements_and_gravity_equal_pinocchio(make_controller, random_states):
+    """The kernel's forward kinematics of the task frames and g(q) (``placements_and_gravity``, from the
+    WORLD joint Jacobians and the subtrees' masses) equal Pinocchio's updateFramePlacement and
+    computeGeneralizedGravity, here and on the example robots (planar base, prismatic torso, hands)."""
+    from srwbc_viz import bench
+
+    controllers = [make_controller()]
+    if bench.example_robot_data_dir() is not None:
+        controllers += [bench.scaling_controller(r)[0] for r in bench.SCALING_ROBOTS if r.urdf is not None]
+    rng = np.random.default_rng(5)
+    for ctrl in controllers:
+        assert ctrl.dyn.tree_in_kernel
+        ws, dyn = ctrl.workspace, ctrl.dyn
+        for q, _dq in random_states[:6]:
+            q = q[: ctrl.n] if len(q) >= ctrl.n else np.resize(q, ctrl.n)
+            q = q + rng.uniform(-0.5, 0.5, ctrl.n)
+            dyn.update(q, rng.standard_normal(ctrl.n))
+            g, T = dyn.g.copy(), dyn.T.copy()
+            ws.g[:] = np.nan
+            ws.T[:] = np.nan
+            kernel.placements_and_gravity(ws.struct, q)
+            assert np.allclose(ws.g, g, rtol=0, atol=1e-12 * np.abs(g).max())
+            assert np.allclose(ws.T, T, rtol=0, atol=1e-13)
+
+
+def test_step_with_the_tree_in_the_kernel_equals_pinocchios_path(make_controller, robot):
+    """Controller steps with frame placements and gravity from the kernel equal steps with them from
+    Pinocchio (the path taken when Python needs them first)."""
+    fast, slow = make_controller(), make_controller()
+    slow.kernel_tree = False
+    for t, q, dq in moving_trajectory(robot.q_home, 80):
+        a, b = fast.step(q, dq, t), slow.step(q, dq, t)
+        assert np.allclose(a.tau, b.tau, rtol=0, atol=1e-11 * np.abs(b.tau).max())
+        assert np.allclose(a.diagnostics.error, b.diagnostics.error, rtol=0, atol=1e-12)

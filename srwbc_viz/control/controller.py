@@ -52,6 +52,9 @@ class Controller:
     Attributes:
         fused: Run a step as one compiled call where possible (default). False runs the kernels one by
             one (the same computation; for comparisons and tests).
+        kernel_tree: Compute the task frames' placements and g(q) inside that call (default, where every
+            joint is 1-DOF revolute or prismatic and Python does not need them first); False: Pinocchio's
+            calls (the same values; for comparisons and tests).
     """
 
     def __init__(self, model: pin.Model, tasks: Sequence[Task | TaskSpec], params: ControllerParams | None = None):
@@ -72,6 +75,7 @@ class Controller:
         ws = self.workspace
         h.fill_layout(ws)
         h.fill_layout(self._aux_ws)
+        self.kernel_tree = self.dyn.fill_tree(ws)
         self.offsets = ws.off
         for i, t in enumerate(h.tasks):
             s = h.block(i)
@@ -253,7 +257,10 @@ class Controller:
         dyn, ws, h = self.dyn, self.workspace, self.hierarchy
         self._dq_last = dq
         fused = self.fused and self.params.mu_mode == "numeric"
-        dyn.update(q, dq, jacobians=not fused or bool(h.python_rows))
+        # Frame placements and g in the one compiled call, unless Python needs them before it (a task
+        # of its own kind, a reference still to hold, wrenches to collocate at the task frames).
+        tree = fused and self.kernel_tree and not (h.python_rows or self.references.missing or wrenches)
+        dyn.update(q, dq, jacobians=not fused or bool(h.python_rows), placements=not tree)
         if self.references.missing:
             self.references.hold_current(dyn, q)
         self._set_forces(f_ext, tau_ext, wrenches)
@@ -262,7 +269,7 @@ class Controller:
         if fused:  # the same computation as _step_parts, in one compiled call
             dt, history = self._derivative_step(t)
             kernel.step(ws.struct, q, dq, self._mode, dt, self.params.mu_rate_limit, history,
-                        self.params.null_space_compliance)
+                        self.params.null_space_compliance, tree)
         else:
             self._step_parts(q, dq, t)
         self._t_prev = t

@@ -79,6 +79,45 @@ class RobotDynamics:
         self.dq = np.zeros(self.n)
         self.updates = 0
         self._coriolis_fills_jacobians = self._check_coriolis_fills_jacobians()
+        self.tree_in_kernel = all(self._joint_axis(j) is not None for j in range(1, model.njoints))
+
+    def _joint_axis(self, j: int) -> tuple[bool, np.ndarray] | None:
+        """(revolute, unit axis in the joint frame) of a 1-DOF revolute or prismatic joint, else None."""
+        jm = self.model.joints[j]
+        if jm.nq != 1 or jm.nv != 1:
+            return None
+        jd = jm.createData()
+        jm.calc(jd, np.zeros(1))
+        S = np.asarray(jd.S).ravel()  # motion subspace: (linear, angular)
+        lin, ang = S[:3], S[3:]
+        for revolute, axis, other in ((True, ang, lin), (False, lin, ang)):
+            if np.allclose(other, 0.0, atol=1e-15) and abs(np.linalg.norm(axis) - 1.0) < 1e-12:
+                return revolute, axis / np.linalg.norm(axis)
+        return None
+
+    def fill_tree(self, ws) -> bool:
+        r"""The model's tree into a kernel workspace (``j_*``, ``f_*``, ``gravity``), for
+        :func:`kernel.placements_and_gravity`; False (nothing written) unless every joint is 1-DOF
+        revolute or prismatic."""
+        if not self.tree_in_kernel:
+            return False
+        model = self.model
+        for j in range(1, model.njoints):
+            k = j - 1
+            revolute, axis = self._joint_axis(j)
+            ws.j_parent[k] = model.parents[j] - 1
+            ws.j_q[k] = model.joints[j].idx_q
+            ws.j_revolute[k] = int(revolute)
+            ws.j_axis[k] = axis
+            ws.j_place[k] = model.jointPlacements[j].homogeneous
+            ws.j_mass[k] = model.inertias[j].mass
+            ws.j_com[k] = model.inertias[j].lever
+        for f, fid in enumerate(self.frame_ids):
+            frame = model.frames[fid]
+            ws.f_parent[f] = frame.parentJoint - 1
+            ws.f_place[f] = frame.placement.homogeneous
+        ws.gravity[:] = model.gravity.linear
+        return True
 
     def bound_arrays(self) -> dict[str, np.ndarray]:
         """The arrays a controller workspace views (its ``bound`` fields)."""
@@ -98,18 +137,23 @@ class RobotDynamics:
         pin.computeCoriolisMatrix(model, self.data, q, dq)
         return bool(np.array_equal(ref.J, self.data.J) and np.array_equal(ref.dJ, self.data.dJ))
 
-    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True) -> None:
+    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True, placements: bool = True) -> None:
         """All terms at (q, q̇); with ``jacobians=False`` all but J6 and dJ6 (the caller computes them
-        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does)."""
+        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does); with
+        ``placements=False`` also neither T nor g (the caller's :func:`kernel.placements_and_gravity`
+        writes them, for a model with ``tree_in_kernel``: one kernel pass instead of a Pinocchio call
+        per task frame and one for gravity)."""
         model, data = self.model, self.data
         self.q, self.dq = q, dq
         self.updates += 1
         pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
         if not self._coriolis_fills_jacobians:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        self._frames(True, dq, jacobians)
+        if placements:
+            self._frames(True, dq, jacobians)
         self._crba(q)
-        pin.computeGeneralizedGravity(model, data, q)
+        if placements:
+            pin.computeGeneralizedGravity(model, data, q)
 
     def _crba(self, q: np.ndarray) -> None:
         M = pin.crba(self.model, self.data, q, *self._crba_args)

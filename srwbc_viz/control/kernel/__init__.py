@@ -28,6 +28,7 @@ from srwbc_viz.control.kernel.kinematics import (
     KIND_TRANSLATION,
     frame_jacobians,
     gather_rows,
+    placements_and_gravity,
     task_errors,
 )
 from srwbc_viz.control.kernel.law import apply_B, apply_BT, control_law, forward_dynamics
@@ -71,6 +72,7 @@ __all__ = [
     "gather_rows",
     "log3",
     "lower_inverse",
+    "placements_and_gravity",
     "range_basis",
     "sources_hash",
     "step",

@@ -9,14 +9,14 @@ from __future__ import annotations
 from srwbc_viz.control.kernel.decomposition import decompose
 from srwbc_viz.control.kernel.derivative import differentiate_jsharp
 from srwbc_viz.control.kernel.jit import jit
-from srwbc_viz.control.kernel.kinematics import frame_jacobians, gather_rows, task_errors
+from srwbc_viz.control.kernel.kinematics import frame_jacobians, gather_rows, placements_and_gravity, task_errors
 from srwbc_viz.control.kernel.law import control_law
 
 __all__ = ["step"]
 
 
 @jit
-def step(w, q, dq, mode, dt, rate_limit, history, nsc):
+def step(w, q, dq, mode, dt, rate_limit, history, nsc, tree):
     r"""Frame Jacobians, stacked task Jacobians, task errors, the decomposition (8)–(18), the numerical
     d/dt J̄^# and the control law (21)–(24), (30), on the workspace ``w`` after Pinocchio's update. The
     same functions the controller calls one by one where Python runs in between (``mu_mode="exact"``).
@@ -25,7 +25,10 @@ def step(w, q, dq, mode, dt, rate_limit, history, nsc):
         q, dq: The state (n,) (F^ext and τ^ext are in the workspace: ``w.fext``, ``w.tau_ext``).
         mode: SMOOTH, HARD or DLS. dt, rate_limit, history: as in ``differentiate_jsharp``.
         nsc: null-space compliance (30) on the last level.
+        tree: compute the task frames' placements and g here (``placements_and_gravity``), not in Python.
     """
+    if tree:
+        placements_and_gravity(w, q)
     frame_jacobians(w.Jw, w.dJw, dq, w.T[:, :3, 3], w.support, w.J6, w.dJ6, True)
     gather_rows(w, True)
     task_errors(w, q)
