@@ -40,6 +40,8 @@ RANK_RTOL = 1e-9
 #: Levels up to this dimension are decomposed directly (mᵢ rows); larger ones (the posture level) in
 #: an orthonormal basis of range(Pᵢ₋₁), of dimension d = rank(Pᵢ₋₁), when d < mᵢ.
 SMALL_LEVEL = 6
+#: |cos| above which a pair of nearly orthogonal rows is rotated in svd_rows' first sweeps (see there).
+COARSE = 1e-8
 
 
 @jit
@@ -87,7 +89,9 @@ def _warm_basis(VT, o, count, live, nl, QT) -> bool:
     r"""QT[:count] ← an orthonormal basis of (the projector) Pᵢ₋₁ = I − Σₜ vₜ vₜᵀ (live directions, all
     with a = 1) applied to last call's Vᵢ (rows o:o+count of VT): the range of Pᵢ₋₁ in a basis close to
     this call's right singular vectors, so that the Jacobi SVD needs few sweeps. One projection, then
-    modified Gram–Schmidt twice; False (basis unusable, take range_basis) if a direction is nearly lost."""
+    one pass of modified Gram–Schmidt (the rows were orthonormal at the last call and move little, so
+    one pass is exact to rounding); False (basis unusable, take range_basis) if a direction is nearly
+    lost."""
     n = VT.shape[1]
     for c in range(count):
         q = QT[c]
@@ -100,24 +104,21 @@ def _warm_basis(VT, o, count, live, nl, QT) -> bool:
                 acc += q[k] * vt[k]
             for k in range(n):
                 q[k] -= acc * vt[k]
-    for _pass in range(2):
-        for c in range(count):
-            q = QT[c]
-            for b in range(c):
-                qb = QT[b]
-                acc = 0.0
-                for k in range(n):
-                    acc += q[k] * qb[k]
-                for k in range(n):
-                    q[k] -= acc * qb[k]
+        for b in range(c):
+            qb = QT[b]
             acc = 0.0
             for k in range(n):
-                acc += q[k] * q[k]
-            if acc < 0.25:  # last call's vector lies mostly outside this range
-                return False
-            inv = 1.0 / np.sqrt(acc)
+                acc += q[k] * qb[k]
             for k in range(n):
-                q[k] *= inv
+                q[k] -= acc * qb[k]
+        acc = 0.0
+        for k in range(n):
+            acc += q[k] * q[k]
+        if acc < 0.25:  # last call's vector lies mostly outside this range
+            return False
+        inv = 1.0 / np.sqrt(acc)
+        for k in range(n):
+            q[k] *= inv
     return True
 
 
@@ -248,7 +249,8 @@ def decompose(w, mode):
                 for c in range(d):
                     for a in range(m):
                         X[c, a] = S[c, a]
-            svd_rows(X, d, m, Rm, sv, warm_R)
+            # rows nearly orthogonal already (seeded basis or last call's rotation): large pairs first
+            svd_rows(X, d, m, Rm, sv, warm_R, COARSE if (seeded or warm_R) else 0.0)
             for c in range(d):
                 for b in range(d):
                     Rwarm[o + c, o + b] = Rm[c, b]

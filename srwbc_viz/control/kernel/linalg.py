@@ -60,7 +60,8 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 
 @jit
-def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarray, warm: bool = False) -> None:
+def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarray, warm: bool = False,
+             coarse: float = 0.0) -> None:
     """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
 
     Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
@@ -70,11 +71,18 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
     entry and A is taken as R₀ᵀ A₀ (already rotated): the result is R = R₀ G. One-sided Jacobi has high
     relative accuracy: small singular values and their vectors are as exact as the data allow (no Gram
     matrix). Both A and RT are rotated by rows, so every inner loop runs over contiguous memory.
+
+    ``coarse`` > 0 (for rows already nearly orthogonal, e.g. in last call's singular basis): sweep first
+    over the pairs with |cos| > coarse only, until none is left, then as usual. Rotating the few large
+    pairs first keeps them from re-tilting, in a later sweep, the many nearly orthogonal pairs already
+    done (the full sweeps then rotate each of those once). The stopping rule is the same: the result
+    too.
     """
     if not warm:
         for i in range(count):
             for j in range(count):
                 RT[i, j] = 1.0 if i == j else 0.0
+    tol = coarse if coarse > 0.0 else 1e-15
     for _sweep in range(60):
         # squared row norms, recomputed each sweep and updated exactly by each rotation in between
         for j in range(count):
@@ -94,7 +102,7 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
                     gamma += Ap[k] * Aq[k]
                 alpha = s[p]
                 beta = s[q]
-                if gamma == 0.0 or abs(gamma) <= 1e-15 * np.sqrt(alpha * beta):
+                if gamma == 0.0 or abs(gamma) <= tol * np.sqrt(alpha * beta):
                     continue
                 rotated = True
                 zeta = (beta - alpha) / (2.0 * gamma)
@@ -117,7 +125,9 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
                 s[p] = alpha - t * gamma
                 s[q] = beta + t * gamma
         if not rotated:
-            break
+            if tol == 1e-15:
+                break
+            tol = 1e-15  # the large pairs are done: now every pair
     for j in range(count):
         Aj = A[j]
         norm = 0.0
