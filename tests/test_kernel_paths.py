@@ -155,3 +155,45 @@ def test_step_with_the_tree_in_the_kernel_equals_pinocchios_path(make_controller
         a, b = fast.step(q, dq, t), slow.step(q, dq, t)
         assert np.allclose(a.tau, b.tau, rtol=0, atol=1e-11 * np.abs(b.tau).max())
         assert np.allclose(a.diagnostics.error, b.diagnostics.error, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("levels", ["all", "few", "tiago"])
+def test_warm_paths_survive_switches_resets_and_repeated_calls(make_controller, robot, levels):
+    """Transition modes switched, tasks disabled and enabled, resets, and extra decompositions of the
+    same state in between (which must not disturb the seeds' history): every step still equals a cold
+    decomposition at its state, and stays finite. With only the platform and one hand above the
+    posture level (``few``), the posture's J̄^# is built from the complement of the fully active
+    directions above (fewer than its own)."""
+    from srwbc_viz.control import Controller
+
+    q_home = robot.q_home
+    if levels == "few":
+        base = make_controller()
+        keep = ("platform", "right_tcp_position", "posture")
+        ctrl = Controller(robot.pin_model, [t.spec for t in base.tasks if t.name in keep], base.params)
+    elif levels == "tiago":  # 40 posture directions, most of them in hands no task above touches
+        from srwbc_viz import bench
+
+        if bench.example_robot_data_dir() is None:
+            pytest.skip("example-robot-data is not installed")
+        ctrl, q_home = bench.scaling_controller(next(r for r in bench.SCALING_ROBOTS if r.name == "tiago_hands"))
+    else:
+        ctrl = make_controller()
+    rng = np.random.default_rng(11)
+    names = ctrl.task_names
+    for k, (t, q, dq) in enumerate(moving_trajectory(q_home, 900)):
+        if k % 150 == 0:
+            ctrl.set_transition(MODES[(k // 150) % 3])
+            ctrl.reset()
+        if k % 90 == 45:
+            ctrl.set_enabled(names[rng.integers(0, len(names) - 1)], bool(rng.integers(0, 2)))
+        if k % 240 == 200:
+            ctrl.reset()
+        ctrl.step(q, dq, t)
+        if k % 7 == 3:  # an extra call at the same state, as a bench or a test would make
+            kernel.decompose(ctrl.workspace.struct, TRANSITION_MODES[ctrl.params.transition])
+        d = ctrl.decomposition()
+        assert np.all(np.isfinite(d.sig)) and np.all(np.isfinite(d.Jsharp_all)), k
+        if k % 9 == 0:
+            cold = ctrl.decompose_at(q)
+            assert_same_decomposition(d, cold.sig, cold.act, cold.rank, cold.Jsharp_all)

@@ -259,17 +259,21 @@ class Controller:
         fused = self.fused and self.params.mu_mode == "numeric"
         # Frame placements and g in the one compiled call, unless Python needs them before it (a task
         # of its own kind, a reference still to hold, wrenches to collocate at the task frames).
-        tree = fused and self.kernel_tree and not (h.python_rows or self.references.missing or wrenches)
-        dyn.update(q, dq, jacobians=not fused or bool(h.python_rows), placements=not tree)
+        python_rows = h.python_rows
+        tree = fused and self.kernel_tree and not (python_rows or self.references.missing or wrenches)
+        dyn.update(q, dq, jacobians=not fused or bool(python_rows), placements=not tree)
         if self.references.missing:
             self.references.hold_current(dyn, q)
-        self._set_forces(f_ext, tau_ext, wrenches)
+        if f_ext is not None or tau_ext is not None or wrenches is not None or self._forces_set:
+            self._set_forces(f_ext, tau_ext, wrenches)
         self.schedule.update(t)
-        self._python_rows(dyn, ws, with_dot=True, q=q)
+        if python_rows or not fused:
+            self._python_rows(dyn, ws, with_dot=True, q=q)
         if fused:  # the same computation as _step_parts, in one compiled call
+            params = self.params
             dt, history = self._derivative_step(t)
-            kernel.step(ws.struct, q, dq, self._mode, dt, self.params.mu_rate_limit, history,
-                        self.params.null_space_compliance, tree)
+            kernel.step(ws.struct, q, dq, self._mode, dt, params.mu_rate_limit, history,
+                        params.null_space_compliance, tree)
         else:
             self._step_parts(q, dq, t)
         self._t_prev = t
@@ -314,11 +318,11 @@ class Controller:
         """The step kernel by kernel (see kernel.step), with the exact μ in between if asked for."""
         w = self.workspace.struct
         kernel.task_errors(w, q)
-        kernel.decompose(w, self._mode)
+        dt, history = self._derivative_step(t)
+        kernel.decompose(w, self._mode, history)
         if self.params.mu_mode == "exact":
             self.workspace.Jsh_dotT[:] = self.jsharp_derivative_exact(q, dq).T
         else:
-            dt, history = self._derivative_step(t)
             kernel.differentiate_jsharp(w, dt, self.params.mu_rate_limit, history)
         kernel.control_law(w, dq, self.params.null_space_compliance)
 

@@ -151,7 +151,9 @@ class RobotDynamics:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         if placements:
             self._frames(True, dq, jacobians)
-        self._crba(q)
+        M = pin.crba(model, data, q, *self._crba_args)
+        if not self._full_M:
+            self.M[:] = np.triu(M) + np.triu(M, 1).T
         if placements:
             pin.computeGeneralizedGravity(model, data, q)
 

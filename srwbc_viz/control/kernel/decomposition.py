@@ -85,18 +85,39 @@ def _form_P(VT, act, live, nl, P):
 
 
 @jit
-def _warm_basis(VT, o, count, live, nl, QT) -> bool:
+def _warm_basis(VT, VT_hist, hist, extrapolate, o, count, live, nl, QT) -> bool:
     r"""QT[:count] ← an orthonormal basis of (the projector) Pᵢ₋₁ = I − Σₜ vₜ vₜᵀ (live directions, all
-    with a = 1) applied to last call's Vᵢ (rows o:o+count of VT): the range of Pᵢ₋₁ in a basis close to
-    this call's right singular vectors, so that the Jacobi SVD needs few sweeps. One projection, then
-    one pass of modified Gram–Schmidt (the rows were orthonormal at the last call and move little, so
-    one pass is exact to rounding); False (basis unusable, take range_basis) if a direction is nearly
-    lost."""
+    with a = 1) applied to a prediction of this call's Vᵢ: last call's (VT_hist[0], or VT's rows
+    o:o+count if ``hist`` is 0), with ``extrapolate`` its linear or quadratic extrapolation from the
+    calls before. The range of Pᵢ₋₁ in a basis close to this call's right singular vectors, so that the
+    Jacobi SVD has few pairs left to rotate (TIAGo's posture level: median |cos| 3e-9 from last call's,
+    2e-14 extrapolated). Any count independent vectors of range(Pᵢ₋₁) give the same SVD; a poor
+    prediction only costs rotations. One projection, one pass of modified Gram–Schmidt (the rows are
+    nearly orthonormal); False (take range_basis) if a direction is nearly lost."""
     n = VT.shape[1]
+    V0, V1, V2 = VT_hist[0], VT_hist[1], VT_hist[2]
     for c in range(count):
         q = QT[c]
+        if hist == 0:
+            v0 = VT[o + c]
+            for k in range(n):
+                q[k] = v0[k]
+        elif extrapolate and hist >= 3:
+            v0, v1, v2 = V0[o + c], V1[o + c], V2[o + c]
+            for k in range(n):
+                q[k] = 3.0 * (v0[k] - v1[k]) + v2[k]
+        elif extrapolate and hist == 2:
+            v0, v1 = V0[o + c], V1[o + c]
+            for k in range(n):
+                q[k] = 2.0 * v0[k] - v1[k]
+        else:
+            v0 = V0[o + c]
+            for k in range(n):
+                q[k] = v0[k]
+        acc = 0.0
         for k in range(n):
-            q[k] = VT[o + c, k]
+            acc += q[k] * q[k]
+        before = acc
         for t in range(nl):  # Pᵢ₋₁ q (a projector here: the live directions are orthonormal)
             vt = VT[live[t]]
             acc = 0.0
@@ -114,7 +135,7 @@ def _warm_basis(VT, o, count, live, nl, QT) -> bool:
         acc = 0.0
         for k in range(n):
             acc += q[k] * q[k]
-        if acc < 0.25:  # last call's vector lies mostly outside this range
+        if not acc > 0.25 * before:  # the prediction lies mostly outside this range, or on the others
             return False
         inv = 1.0 / np.sqrt(acc)
         for k in range(n):
@@ -123,7 +144,56 @@ def _warm_basis(VT, o, count, live, nl, QT) -> bool:
 
 
 @jit
-def decompose(w, mode):
+def _complement_jsharp(L, VT, live, nl, UT, act, o, d, W, JshT):
+    r"""(J̄^#)ᵀ of an identity level (m = n) below a projector: I − W Wᵀ − Σⱼ (1 − aⱼ) uⱼ uⱼᵀ with W
+    (rows) an orthonormal basis of {L vₜ : t live} (modified Gram–Schmidt, twice) and uⱼ, aⱼ the
+    level's d directions (rows o + j of UT). W: scratch (n, n)."""
+    n = L.shape[0]
+    for t in range(nl):
+        vt = VT[live[t]]
+        wt = W[t]
+        for r in range(n):  # (L v)[r] = Σ_k L[r, k] v[k] (L is zero above its diagonal)
+            row = L[r]
+            acc = 0.0
+            for k in range(n):
+                acc += row[k] * vt[k]
+            wt[r] = acc
+        for _pass in range(2):
+            for b in range(t):
+                wb = W[b]
+                acc = 0.0
+                for k in range(n):
+                    acc += wt[k] * wb[k]
+                for k in range(n):
+                    wt[k] -= acc * wb[k]
+            acc = 0.0
+            for k in range(n):
+                acc += wt[k] * wt[k]
+            inv = 1.0 / np.sqrt(acc)
+            for k in range(n):
+                wt[k] *= inv
+    for a in range(n):
+        out = JshT[o + a]
+        for k in range(n):
+            out[k] = 0.0
+        out[a] = 1.0
+        for t in range(nl):
+            wt = W[t]
+            coef = wt[a]
+            for k in range(n):
+                out[k] -= coef * wt[k]
+        for j in range(d):
+            aj = act[o + j]
+            if aj >= 1.0:
+                continue
+            uj = UT[o + j]
+            coef = (1.0 - aj) * uj[o + a]
+            for k in range(n):
+                out[k] -= coef * uj[o + k]
+
+
+@jit
+def decompose(w, mode, extrapolate=False):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
     Reads M, J, off, delta, width, identity of the workspace ``w``; writes L, LinvT, JshT, UT, sig, act,
@@ -134,7 +204,9 @@ def decompose(w, mode):
 
     A level decomposed in a basis of range(Pᵢ₋₁) is warm-started in one of two ways (``warm``): if
     Pᵢ₋₁ is a projector of the same rank as at the last call, the basis is that call's Vᵢ projected
-    and re-orthonormalized (no range_basis, and the rows are nearly orthogonal already); otherwise, if
+    and re-orthonormalized (no range_basis, and the rows are nearly orthogonal already) — with
+    ``extrapolate`` (this call is the next of a sequence of control steps), extrapolated from the
+    calls before, and kept for the next; otherwise, if
     range_basis takes the same pivot rows as at the last call (so its basis moved continuously), the
     Jacobi rotations start from that call's R. Either way the same range and matrix, so the same SVD up
     to the signs the rotations settle on, with fewer sweeps.
@@ -142,6 +214,7 @@ def decompose(w, mode):
     M, J, off, delta, width, identity = w.M, w.J, w.off, w.delta, w.width, w.identity
     L, LinvT, JshT, UT, VT, sig, act, rank = w.L, w.LinvT, w.JshT, w.UT, w.VT, w.sig, w.act, w.rank
     Rwarm, warm, pivots, dims, Jh0, P, live = w.Rwarm, w.warm, w.pivots, w.dims, w.Jh0, w.P, w.live
+    VT_hist, hist, order = w.VT_hist, w.hist, w.order
     scn = w.sc_nn
     Z, Ul, Rm, QT, X, S, Lw = scn[0], scn[1], scn[2], scn[3], scn[4], scn[5], scn[6]
     sv, dots = w.sc_n[0], w.sc_m[0]
@@ -183,7 +256,9 @@ def decompose(w, mode):
         if large:
             if warm[i] & 1 and projector and rank[i] == n - nl and n - nl < m:
                 d = n - nl
-                seeded = _warm_basis(VT, o, d, live, nl, QT)
+                if dims[i] != d:  # the history holds vectors of another rank: seed from VT
+                    hist[i] = 0
+                seeded = _warm_basis(VT, VT_hist, hist[i], extrapolate, o, d, live, nl, QT)
             if not seeded:
                 _form_P(VT, act, live, nl, P)
             if not seeded and kept == 0:
@@ -249,25 +324,56 @@ def decompose(w, mode):
                 for c in range(d):
                     for a in range(m):
                         X[c, a] = S[c, a]
-            # rows nearly orthogonal already (seeded basis or last call's rotation): large pairs first
-            svd_rows(X, d, m, Rm, sv, warm_R, COARSE if (seeded or warm_R) else 0.0)
-            for c in range(d):
-                for b in range(d):
-                    Rwarm[o + c, o + b] = Rm[c, b]
-            dims[i] = d
-            for j in range(d):
-                if sv[j] <= RANK_RTOL * sv[0] or sv[j] == 0.0:
-                    break
-                sig[o + j] = sv[j]
-                inv = 1.0 / sv[j]
-                for a in range(m):
-                    UT[o + j, o + a] = X[j, a] * inv
-                for k in range(n):
-                    VT[o + j, k] = 0.0
+            # rows nearly orthogonal already (seeded basis or last call's rotation): large pairs first.
+            # Seeded: the rows stay unsorted (each near its seed row), kept so for the next prediction.
+            svd_rows(X, d, m, Rm, sv, warm_R, COARSE if (seeded or warm_R) else 0.0, not seeded)
+            if not seeded:
                 for c in range(d):
-                    rcj = Rm[j, c]
+                    for b in range(d):
+                        Rwarm[o + c, o + b] = Rm[c, b]
+            # Vᵢ = Q R (rows in the SVD's order) into the history (or scratch), then sorted into VT
+            # (kept unless a seeded call repeats the last one: one that is not seeded starts it anew)
+            keep = extrapolate or not seeded or hist[i] == 0
+            if keep:
+                for c in range(d):
                     for k in range(n):
-                        VT[o + j, k] += rcj * QT[c, k]
+                        VT_hist[2, o + c, k] = VT_hist[1, o + c, k]
+                        VT_hist[1, o + c, k] = VT_hist[0, o + c, k]
+                hist[i] = min(hist[i] + 1, 3) if seeded else 1
+            Vu = VT_hist[0] if keep else S
+            for c in range(d):
+                vu = Vu[o + c] if keep else Vu[c]
+                for k in range(n):
+                    vu[k] = 0.0
+                for b in range(d):
+                    rcb = Rm[c, b]
+                    qb = QT[b]
+                    for k in range(n):
+                        vu[k] += rcb * qb[k]
+            for j in range(d):  # descending σ (already so unless seeded)
+                order[j] = j
+            if seeded:
+                for j in range(d):
+                    best = j
+                    for k in range(j + 1, d):
+                        if sv[order[k]] > sv[order[best]]:
+                            best = k
+                    tmp = order[j]
+                    order[j] = order[best]
+                    order[best] = tmp
+            dims[i] = d
+            smax = sv[order[0]]
+            for j in range(d):
+                c = order[j]
+                if sv[c] <= RANK_RTOL * smax or sv[c] == 0.0:
+                    break
+                sig[o + j] = sv[c]
+                inv = 1.0 / sv[c]
+                for a in range(m):
+                    UT[o + j, o + a] = X[c, a] * inv
+                vu = Vu[o + c] if keep else Vu[c]
+                for k in range(n):
+                    VT[o + j, k] = vu[k]
                 p += 1
             warm[i] = 1 if seeded else 3
         else:
@@ -330,6 +436,7 @@ def decompose(w, mode):
                 p += 1
             warm[i] = 0
             dims[i] = 0
+            hist[i] = 0
         for j in range(p, m):
             for k in range(n):
                 VT[o + j, k] = 0.0
@@ -339,8 +446,17 @@ def decompose(w, mode):
         # Shaped J̄ᵢ^# = L⁻ᵀ (Vᵢ AΣ⁻¹ Uᵢᵀ) (18a), over directions with a > 0 (J̄ᵢ = Uᵢ AΣ Vᵢᵀ Lᵀ is
         # only ever applied in factored form): Z = L⁻ᵀ Vₗ (the live directions, one contiguous row each)
         # and Uₗ AΣ⁻¹, then (J̄ᵢ^#)ᵀ = Σₜ (aₜ/σₜ) uₜ zₜᵀ, a rank-na update of contiguous rows of JshT
-        na = 0
-        for j in range(p):
+        if identity[i] and projector and d < m and p == d and 2 * nl < d:
+            # Jᵢ = I, Pᵢ₋₁ a projector and Uᵢ of full rank d: J̄ᵢ^# = Uᵢ A Uᵢᵀ, and Uᵢ Uᵢᵀ is the orthogonal
+            # projector onto L⁻ᵀ range(Pᵢ₋₁) = the q̇ that leave every fully active direction above at
+            # rest, {x : (L vₜ)ᵀ x = 0}. With fewer such directions than columns of Uᵢ (fingers: 9 vs 40)
+            # J̄ᵢ^# = I − W Wᵀ − Σⱼ (1 − aⱼ) uⱼ uⱼᵀ, W an orthonormal basis of {L vₜ}: n² (nl + fading)
+            # products instead of n² d.
+            _complement_jsharp(L, VT, live, nl, UT, act, o, d, Z, JshT)
+            na = -1
+        else:
+            na = 0
+        for j in range(p if na == 0 else 0):
             aj = act[o + j]
             if aj <= 0.0:
                 continue
@@ -360,7 +476,7 @@ def decompose(w, mode):
                         acc += row[k] * vj[k]
                     Z[na, rr] = acc
             na += 1
-        for a in range(m):
+        for a in range(m if na >= 0 else 0):
             for k in range(n):
                 JshT[o + a, k] = 0.0
             for t in range(na):

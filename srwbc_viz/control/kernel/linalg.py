@@ -61,7 +61,7 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
 
 @jit
 def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarray, warm: bool = False,
-             coarse: float = 0.0) -> None:
+             coarse: float = 0.0, sort: bool = True) -> None:
     """Thin SVD of the count×length leading block of A by one-sided (Hestenes) Jacobi on its rows.
 
     Rotates pairs of rows until they are mutually orthogonal: Rᵀ A = diag(s) Ṽᵀ, i.e.
@@ -76,7 +76,8 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
     over the pairs with |cos| > coarse only, until none is left, then as usual. Rotating the few large
     pairs first keeps them from re-tilting, in a later sweep, the many nearly orthogonal pairs already
     done (the full sweeps then rotate each of those once). The stopping rule is the same: the result
-    too.
+    too. ``sort=False`` leaves the rows in the order the rotations took them to (each stays near its
+    starting row when the rows were nearly orthogonal).
     """
     if not warm:
         for i in range(count):
@@ -134,6 +135,8 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
         for k in range(length):
             norm += Aj[k] * Aj[k]
         s[j] = np.sqrt(norm)
+    if not sort:
+        return
     for i in range(count):  # selection sort, descending (count ≤ n is small)
         best = i
         for j in range(i + 1, count):

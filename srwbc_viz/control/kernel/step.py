@@ -32,6 +32,6 @@ def step(w, q, dq, mode, dt, rate_limit, history, nsc, tree):
     frame_jacobians(w.Jw, w.dJw, dq, w.T[:, :3, 3], w.support, w.J6, w.dJ6, True)
     gather_rows(w, True)
     task_errors(w, q)
-    decompose(w, mode)
+    decompose(w, mode, history)
     differentiate_jsharp(w, dt, rate_limit, history)
     control_law(w, dq, nsc)

@@ -75,6 +75,10 @@ LAYOUT: tuple[Field, ...] = (
           "that call took range_basis' basis (pivots, dims: a warm start for the same pivots)"),
     Field("pivots", "i8", ("r", "n"), "range_basis' pivot rows of each level's last call"),
     Field("dims", "i8", ("r",), "d = rank(Pᵢ₋₁) of each level's last call in a basis of range(Pᵢ₋₁) (else 0)"),
+    Field("VT_hist", "f8", (3, "m", "n"), "Vᵢᵀ of the last three calls, rows in the Jacobi's own (unsorted) "
+          "order (a seeded level extrapolates from them)"),
+    Field("hist", "i8", ("r",), "how many of VT_hist hold Vᵢ of consecutive calls of the same rank (0–3)"),
+    Field("order", "i8", ("n",), "scratch: rows of an unsorted SVD by descending σ"),
     # ---- scratch of the decomposition and the control law (allocated once)
     Field("Jh0", "f8", ("m", "n"), "scratch: Ĵ⁰ = J L⁻ᵀ"),
     Field("P", "f8", ("n", "n"), "scratch: Pᵢ₋₁ = L⁻¹ Nᵢ₋₁ L, formed for a level larger than SMALL_LEVEL"),
