@@ -1,12 +1,11 @@
-"""Command line: ``srwbc-viz serve | run | bench``."""
+"""Command line: ``srwbc-viz serve | run | compare | sweep | sweep-report | init | check | bench``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-
-import numpy as np
+from pathlib import Path
 
 from srwbc_viz.errors import SrwbcError
 
@@ -29,12 +28,33 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_before_start(scenario) -> None:
+    """The checks of srwbc_viz.check, in this process: a problem is one line and exit code 2 here, never a
+    traceback from the loop process; warnings are printed."""
+    from srwbc_viz.check import run_checks
+
+    run_checks(scenario, sys.stderr)
+
+
+def _checked_scenario(name_or_path: str, **kw):
+    """The scenario, loaded and checked (see _check_before_start)."""
+    from srwbc_viz.sim.scenario import load_scenario
+
+    scenario = load_scenario(name_or_path, **kw)
+    _check_before_start(scenario)
+    return scenario
+
+
 def _serve(args: argparse.Namespace) -> int:
     import signal
 
     from srwbc_viz.viz.app import App
 
-    app = App(host=args.host, port=args.port, scenario=args.scenario, sensing=args.sensing)
+    if args.robot and args.scenario:
+        raise SrwbcError("give --robot or --scenario, not both")
+    scenario = args.robot or args.scenario or "free"
+    _checked_scenario(scenario)
+    app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing)
     signal.signal(signal.SIGTERM, lambda *_: app.request_stop())  # stop cleanly (the loop process too)
     print(f"srwbc-viz: serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)", flush=True)
     try:
@@ -48,9 +68,10 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from srwbc_viz.sim.headless import run_scenario
-    from srwbc_viz.sim.scenario import load_scenario
+    from srwbc_viz.sweep.plan import load_with_settings
 
-    scenario = load_scenario(args.scenario, transition=args.transition)
+    scenario = load_with_settings(args.scenario, _settings(args.set), transition=args.transition)
+    _check_before_start(scenario)
     if args.duration is not None and not args.duration > 0:
         raise SrwbcError(f"--duration must be > 0 s, got {args.duration}")
     _log, metrics = run_scenario(scenario, args.out, duration=args.duration, sensing=args.sensing,
@@ -61,8 +82,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from srwbc_viz import analysis
     from srwbc_viz.sim.headless import run_many
     from srwbc_viz.sim.scenario import load_scenario
@@ -85,41 +104,76 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _range(text: str) -> list[float]:
-    try:
-        lo, hi, count = text.split(":")
-        values = np.linspace(float(lo), float(hi), int(count))
-    except ValueError:
-        raise SrwbcError(f"--h-ratio must be START:STOP:COUNT (e.g. 0.1:0.9:9), got {text!r}") from None
-    if not (np.all(values > 0) and np.all(values < 1)) or len(values) < 1:
-        raise SrwbcError(f"--h-ratio values must lie in (0, 1), got {text!r}")
-    return [round(float(v), 6) for v in values]
+def _settings(texts: list[str]) -> dict:
+    """``--set KEY=VALUE`` of a single run: one value per key."""
+    from srwbc_viz.sweep.plan import parse_grid
+
+    settings = {}
+    for text in texts:
+        grid = parse_grid(text)
+        if len(grid.values) != 1:
+            raise SrwbcError(f"--set {text}: a run takes one value per key (srwbc-viz sweep takes a grid)")
+        if grid.key in settings:
+            raise SrwbcError(f"--set {grid.key}: the key is given twice")
+        settings[grid.key] = grid.values[0]
+    return settings
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from srwbc_viz.sweep import execute, plan
 
-    from srwbc_viz import analysis
-    from srwbc_viz.sim.headless import run_many
+    execute.require_ray()
+    if args.cpus is not None and args.cpus < 1:
+        raise SrwbcError(f"--cpus must be ≥ 1, got {args.cpus}")
+    study = plan.make_plan(args.scenario, [plan.parse_grid(text) for text in args.grids], args.repeat)
+    scenarios = plan.validate(study)  # every run's configuration, before anything runs
+    where = f"the Ray cluster at {args.address}" if args.address else "a local Ray instance"
+    print(f"{len(study.runs)} runs ({' × '.join(str(len(g.values)) for g in study.grids) or '1'} settings × "
+          f"{len(study.scenarios)} scenario(s) × {study.repeat} repeat(s)) on {where}", file=sys.stderr)
+    result = execute.run_sweep(study, args.out, scenarios=scenarios, address=args.address, cpus=args.cpus,
+                               metrics_only=args.metrics_only, resume=args.resume)
+    counts = ", ".join(f"{n} {s}" for s, n in result.counts.items() if n)
+    out = Path(args.out)
+    print(f"{len(result.rows)} runs: {counts} ({result.ran} run now, {result.resumed} finished before) in "
+          f"{result.wall_time_s:.1f} s (the runs {result.runs_time_s:.1f} s, after the kernels' warm-up and Ray's "
+          f"start); wrote {out / 'results.parquet'}, {out / 'results.csv'}", file=sys.stderr)
+    if result.interrupted:
+        print("interrupted: add --resume to the same command to continue", file=sys.stderr)
+        return 130
+    return 1 if result.counts.get("failed") else 0
+
+
+def _sweep_report(args: argparse.Namespace) -> int:
+    from srwbc_viz.sweep import execute, report
+
+    execute.require_ray()
+    constraints = report.Constraints(args.max_tau_rate, args.max_position_error, args.max_orientation_error)
+    data = report.report(args.dir, constraints, tracking=args.tracking)
+    return 0 if data["best"] is not None else 1
+
+
+def _init(args: argparse.Namespace) -> int:
+    from srwbc_viz.init import init_robot
+
+    result = init_robot(args.urdf, args.out, base=args.base, tcp=tuple(args.tcp or ()), lock=tuple(args.lock or ()),
+                        mimic=args.mimic, name=args.name, inertia=args.inertia)
+    print(f"wrote {result.robot}, {result.controller}, {result.scenario}")
+    print(f"end-effectors: {', '.join(result.end_effectors)}; home from {result.home_from}"
+          + (f"; locked {len(result.locked)} joints" if result.locked else ""))
+    print(f"next: srwbc-viz check {result.scenario}   |   srwbc-viz serve --robot {result.robot}   |   "
+          f"srwbc-viz run {result.scenario} --out runs/{Path(args.out).name}")
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from srwbc_viz.check import check_scenario
     from srwbc_viz.sim.scenario import load_scenario
 
-    ratios = _range(args.h_ratio)
-    scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    jobs = [{"scenario": str(scenario.source), "controller": {"activation_width_ratio": r},
-             "out": str(out / f"h{r:.3f}"), "duration": args.duration} for r in ratios]
-    results = run_many(jobs, workers=args.workers)
-    rows = []
-    for r, result in zip(ratios, results, strict=True):
-        log = analysis.load_log(Path(result["out"]) / "log.npz")
-        m = analysis.sim1_metrics(log)
-        rows.append({"h_ratio": r, "max_tau_rate": m["max_tau_rate"], "p99_tau_rate": m["p99_tau_rate"],
-                     "rms_tcp_error_mm": round(1000 * analysis.rms_tcp_error(log), 3),
-                     "diverged": result["metrics"]["diverged"]})
-    analysis.figure_sweep(rows, out / "sweep.png")
-    analysis.write_json(out / "sweep.json", {"scenario": scenario.name, "rows": rows})
-    print(json.dumps(rows, indent=2))
-    print(f"wrote {out}/sweep.png, {out}/sweep.json", file=sys.stderr)
+    report = check_scenario(load_scenario(args.scenario))
+    print(report.text())
+    if report.errors:
+        print(f"srwbc-viz: {report.errors[0]}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -129,7 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="the interactive simulation in the browser (what app.py runs)")
     s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080); a busy port is an error")
-    s.add_argument("--scenario", default="free", help="scenario to start with (default free)")
+    s.add_argument("--scenario", default=None, help="scenario to start with: a shipped one (free, sim1, sim2) or a "
+                   "path to a scenario .toml (default free)")
+    s.add_argument("--robot", default=None, help="a robot.toml (e.g. written by `srwbc-viz init`): free play with "
+                   "its default hierarchy")
     s.add_argument("--sensing", choices=("ideal", "observer"), default="ideal", help="external force sensing")
     s.set_defaults(func=_serve)
     r = sub.add_parser("run", help="run a scenario headless, as fast as possible; write log and metrics")
@@ -140,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="transition mode (default: the scenario's controller setting)")
     r.add_argument("--sensing", choices=("ideal", "observer"), default="ideal",
                    help="external forces for the controller: ideal, or τ_ext from a momentum observer")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="one setting by its dotted key in the scenario file (as srwbc-viz sweep --set, one value)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
     c = sub.add_parser("compare", help="run a scenario with smooth, hard and dls transitions and overlay them")
@@ -148,13 +207,69 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     c.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     c.set_defaults(func=_compare)
-    w = sub.add_parser("sweep", help="sweep the activation width h/δ of a scenario (parallel runs)")
-    w.add_argument("scenario", help="scenario name or path (e.g. sim1)")
-    w.add_argument("--h-ratio", default="0.1:0.9:9", help="START:STOP:COUNT of h/δ (default 0.1:0.9:9)")
-    w.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
-    w.add_argument("--out", required=True, help="output directory")
-    w.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    w = sub.add_parser(
+        "sweep", help="a parameter study: every combination of settings, run on Ray; one table of results",
+        description="Run every combination of the grids (--set) × the scenarios × the repeats, one Ray task "
+        "per run, each writing DIR/runs/<run id>/log.npz and metrics.json; then DIR/results.parquet and "
+        "DIR/results.csv, one row per run (its settings, node, status and reason, metrics). Every run's "
+        "configuration is validated before anything runs. Needs the extra: pip install -e \".[sweep]\".")
+    w.add_argument("scenario", nargs="+", help="scenario names or .toml paths (e.g. sim1 sim2)")
+    w.add_argument("--set", dest="grids", action="append", default=[], metavar="KEY=VALUES",
+                   help="a grid of one setting, by its dotted key in the scenario file: controller.<param> and "
+                   "task.<name>.<param> override the controller file, other keys address the scenario's tables "
+                   "(scenario.duration, reference.platform_circle.radius). VALUES: START:STOP:COUNT (evenly "
+                   "spaced, ends included) or a list x,y,z (numbers, true/false or strings such as "
+                   "smooth,hard,dls). Repeat --set for more grids; the runs are their product")
+    w.add_argument("--repeat", type=int, default=1, metavar="N",
+                   help="run every combination N times with seeds 0..N-1: each run seeds NumPy's and Python's "
+                   "global random generators with its seed. The shipped scenarios draw no random numbers, so "
+                   "their repeats are identical simulations (they measure the spread of wall time and µs per "
+                   "step); default 1")
+    w.add_argument("--address", default=None,
+                   help="join a running Ray cluster: ray://HOST:PORT (Ray Client), HOST:PORT of its head, or "
+                   "auto (the cluster started on this machine with ray start); default: start a local Ray "
+                   "instance. DIR must be at the same path on every node")
+    w.add_argument("--cpus", type=int, default=None, metavar="N",
+                   help="at most N runs at once (and the local instance's CPUs); default: all CPUs")
+    w.add_argument("--metrics-only", action="store_true", help="keep each run's metrics.json only, no log.npz")
+    w.add_argument("--resume", action="store_true",
+                   help="continue the study in DIR: runs whose metrics.json says ok or diverged are kept, the "
+                   "others (not run, interrupted, failed) run")
+    w.add_argument("--out", required=True, metavar="DIR", help="the study's folder")
     w.set_defaults(func=_sweep)
+    rep = sub.add_parser(
+        "sweep-report", help="figures of a study, its Pareto front and the best settings under constraints",
+        description="Draw each metric against each swept setting (DIR/report/vs_<key>.png) and the trade-off "
+        "(DIR/report/tradeoff.png: max ‖dτ/dt‖ against a tracking error, one point per run, the Pareto "
+        "front marked); print the front and the run with the lowest tracking error that meets the "
+        "constraints (exit code 1 if none does).")
+    rep.add_argument("dir", help="a folder written by srwbc-viz sweep")
+    rep.add_argument("--max-tau-rate", type=float, default=None, metavar="X", help="max ‖dτ/dt‖ ≤ X [N m/s]")
+    rep.add_argument("--max-position-error", type=float, default=None, metavar="MM",
+                     help="max TCP position error ≤ MM [mm]")
+    rep.add_argument("--max-orientation-error", type=float, default=None, metavar="MRAD",
+                     help="max TCP orientation error ≤ MRAD [mrad]")
+    rep.add_argument("--tracking", default="max_tcp_position_error",
+                     help="the tracking error of the trade-off and of 'best' (default max_tcp_position_error; "
+                     "also rms_tcp_position_error, max_tcp_position_error_inside_singular, "
+                     "max_tcp_orientation_error, ...)")
+    rep.set_defaults(func=_sweep_report)
+    i = sub.add_parser("init", help="write robot.toml, controller.toml and a free-play scenario for a URDF robot")
+    i.add_argument("urdf", help="the robot's URDF (not modified)")
+    i.add_argument("--out", required=True, help="output folder")
+    i.add_argument("--base", choices=("fixed", "planar"), default="fixed",
+                   help="fixed: welded to the world, standing on the floor; planar: virtual x, y, yaw joints")
+    i.add_argument("--tcp", action="append", metavar="FRAME", help="an end-effector frame (repeat; default: found)")
+    i.add_argument("--lock", action="append", metavar="PATTERN",
+                   help="joints to freeze at home (fnmatch pattern, repeat), e.g. 'hand_*'")
+    i.add_argument("--mimic", choices=("follow", "lock"), default="follow", help="mimic joints (default follow)")
+    i.add_argument("--inertia", choices=("error", "placeholder"), default="error",
+                   help="links with mass but no valid inertia: an error, or a small placeholder")
+    i.add_argument("--name", default=None, help="robot name (default: the URDF's file name)")
+    i.set_defaults(func=_init)
+    k = sub.add_parser("check", help="meshes, home, reflected masses at home, stability at 1 ms of a scenario")
+    k.add_argument("scenario", help="scenario name, scenario .toml or robot.toml")
+    k.set_defaults(func=_check)
     b = sub.add_parser("bench", help="controller timings (median and p99)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--steps", type=int, default=3000, help="controller steps to time (default 3000)")

@@ -19,7 +19,7 @@ MODES = ("smooth", "hard", "dls")
 
 def reference_decomposition(J, M, off, delta, width, mode):
     """(8), (17), (18) in NumPy, level by level as the paper writes them: Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, its SVD
-    (LAPACK), rank at RANK_RTOL, shaped J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ, Pᵢ = Pᵢ₋₁ − Vᵢ A Vᵢᵀ."""
+    (LAPACK), rank at RANK_RTOL of max(σ_max, the level's largest row norm of Jᵢ L⁻ᵀ), shaped J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ, Pᵢ = Pᵢ₋₁ − Vᵢ A Vᵢᵀ."""
     n = M.shape[0]
     L = np.linalg.cholesky(M)
     LinvT = np.linalg.inv(L).T
@@ -28,7 +28,8 @@ def reference_decomposition(J, M, off, delta, width, mode):
     for i in range(len(off) - 1):
         s = slice(off[i], off[i + 1])
         U, sv, Vt = np.linalg.svd(J[s] @ LinvT @ P, full_matrices=False)
-        p = int(np.count_nonzero(sv > kernel.RANK_RTOL * sv[0])) if sv[0] > 0 else 0
+        scale = max(sv[0], np.linalg.norm(J[s] @ LinvT, axis=1).max())
+        p = int(np.count_nonzero(sv > kernel.RANK_RTOL * scale)) if sv[0] > 0 else 0
         a = np.array([kernel.activation(x, delta[i], width[i], TRANSITION_MODES[mode]) for x in sv[:p]])
         sig[off[i]:off[i] + p], act[off[i]:off[i] + p] = sv[:p], a
         rank.append(p)
@@ -124,12 +125,16 @@ def test_set_gains_marks_a_full_matrix(make_controller):
 def test_placements_and_gravity_equal_pinocchio(make_controller, random_states):
     """The kernel's forward kinematics of the task frames and g(q) (``placements_and_gravity``, from the
     WORLD joint Jacobians and the subtrees' masses) equal Pinocchio's updateFramePlacement and
-    computeGeneralizedGravity, here and on the example robots (planar base, prismatic torso, hands)."""
+    computeGeneralizedGravity, here and on the example robots without mimic joints (TIAGo: planar base,
+    prismatic torso, hands; with mimic joints Pinocchio computes them)."""
     from srwbc_viz import bench
 
     controllers = [make_controller()]
     if bench.example_robot_data_dir() is not None:
-        controllers += [bench.scaling_controller(r)[0] for r in bench.SCALING_ROBOTS if r.urdf is not None]
+        scaling = [bench.scaling_controller(r)[0] for r in bench.SCALING_ROBOTS if r.urdf is not None]
+        assert all(c.dyn.tree_in_kernel != c.dyn.mimic for c in scaling)
+        controllers += [c for c in scaling if c.dyn.tree_in_kernel]
+        assert len(controllers) >= 2
     rng = np.random.default_rng(5)
     for ctrl in controllers:
         assert ctrl.dyn.tree_in_kernel

@@ -35,7 +35,7 @@ from srwbc_viz.control.kernel.linalg import cholesky, lower_inverse, range_basis
 __all__ = ["DLS", "HARD", "RANK_RTOL", "SMALL_LEVEL", "SMOOTH", "activation", "decompose"]
 
 SMOOTH, HARD, DLS = 0, 1, 2
-#: σ below RANK_RTOL·σ_max of its level counts as zero (numerical rank).
+#: σ below RANK_RTOL·max(σ_max, the level's largest row norm of Ĵ⁰ᵢ) counts as zero (numerical rank).
 RANK_RTOL = 1e-9
 #: Levels up to this dimension are decomposed directly (mᵢ rows); larger ones (the posture level) in
 #: an orthonormal basis of range(Pᵢ₋₁), of dimension d = rank(Pᵢ₋₁), when d < mᵢ.
@@ -280,6 +280,17 @@ def decompose(w, mode, extrapolate=False):
             for b in range(o, o + m):
                 UT[a, b] = 0.0
         p = 0
+        # numerical rank: σ below RANK_RTOL of the level's own scale (its largest row of Ĵ⁰ᵢ, before the
+        # projection) is zero. (Relative to σ_max alone, a level whose directions the levels above took
+        # entirely would keep its ~1e-16 round-off as "directions".)
+        scale = 0.0
+        for a in range(m):
+            acc = 0.0
+            for c in range(n):
+                acc += Jh0[o + a, c] * Jh0[o + a, c]
+            if acc > scale:
+                scale = acc
+        scale = np.sqrt(scale)
         if d < m:
             # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
             # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
@@ -365,7 +376,7 @@ def decompose(w, mode, extrapolate=False):
             smax = sv[order[0]]
             for j in range(d):
                 c = order[j]
-                if sv[c] <= RANK_RTOL * smax or sv[c] == 0.0:
+                if sv[c] <= RANK_RTOL * max(smax, scale) or sv[c] == 0.0:
                     break
                 sig[o + j] = sv[c]
                 inv = 1.0 / sv[c]
@@ -425,7 +436,7 @@ def decompose(w, mode, extrapolate=False):
                 for j in range(m):
                     Rwarm[o + a, o + j] = Rm[a, j]
             for j in range(m):
-                if sv[j] <= RANK_RTOL * sv[0] or sv[j] == 0.0:
+                if sv[j] <= RANK_RTOL * max(sv[0], scale) or sv[j] == 0.0:
                     break
                 sig[o + j] = sv[j]
                 inv = 1.0 / sv[j]
