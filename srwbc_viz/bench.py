@@ -6,7 +6,6 @@ variants are compared within one run.
 
 from __future__ import annotations
 
-import fnmatch
 import sys
 import time
 from collections.abc import Callable
@@ -16,15 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from srwbc_viz.config import load_controller, load_robot
-from srwbc_viz.control import (
-    TRANSITION_MODES,
-    Controller,
-    PlatformPoseTask,
-    PostureTask,
-    RotationTask,
-    TranslationTask,
-    kernel,
-)
+from srwbc_viz.control import TRANSITION_MODES, Controller, kernel
 from srwbc_viz.model import RobotModel
 
 __all__ = ["SCALING_ROBOTS", "ScalingRobot", "StealMeter", "bench_controller", "bench_headless", "bench_loop",
@@ -244,28 +235,23 @@ def bench_headless(sim_seconds: float = 5.0) -> float:
 
 @dataclass(frozen=True)
 class ScalingRobot:
-    """A robot of ``controller_scaling_us``: a URDF of example-robot-data (None: the default robot), the
-    end-effectors that get a translation and a rotation task, the joints to lock (fnmatch patterns), and
-    whether virtual platform x, y, yaw joints carry it (then a platform_pose task comes first)."""
+    """A robot of ``controller_scaling_us``: a URDF of example-robot-data (None: the default robot, with
+    its own hierarchy) and the options of ``srwbc-viz init`` (``base``, ``lock``) it is set up with."""
 
     name: str
     urdf: str | None
-    end_effectors: tuple[str, ...]
+    base: str = "fixed"
     lock: tuple[str, ...] = ()
-    planar_base: bool = False
 
 
-#: Robots of growing size, n = 7, 20, 32, 49 (after locking and the virtual base).
+#: Robots of growing size, n = 8, 20, 32, 49 (as ``srwbc-viz init`` sets them up: Panda's second finger
+#: and Talos's gripper joints are mimic joints that follow their master; TIAGo on a planar base, hands included).
 SCALING_ROBOTS = (
-    ScalingRobot("panda", "panda_description/urdf/panda.urdf", ("panda_hand_tcp",), lock=("panda_finger_joint*",)),
-    ScalingRobot("default", None, ("right_tcp", "left_tcp"), planar_base=True),
-    ScalingRobot("talos_upper_body", "talos_data/robots/talos_full_v2.urdf",
-                 ("gripper_left_base_link", "gripper_right_base_link"), lock=("leg_*",)),
-    ScalingRobot("tiago_hands", "tiago_description/robots/tiago.urdf", ("hand_palm_link",), planar_base=True),
+    ScalingRobot("panda", "panda_description/urdf/panda.urdf"),
+    ScalingRobot("default", None, base="planar"),  # (its own robot.toml: platform x, y, yaw joints)
+    ScalingRobot("talos", "talos_data/robots/talos_full_v2.urdf"),
+    ScalingRobot("tiago_hands", "tiago_description/robots/tiago.urdf", base="planar"),
 )
-
-_PLATFORM_JOINTS = ("platform_x", "platform_y", "platform_yaw")
-_PROVISIONAL_ARMATURE = 0.05  # [kg m² or kg] on every joint without one (a wrist's own inertia is ~1e-3)
 
 
 def example_robot_data_dir() -> Path | None:
@@ -277,85 +263,32 @@ def example_robot_data_dir() -> Path | None:
     return None
 
 
-def _with_planar_base(model):
-    """``model`` carried by virtual prismatic x, y and revolute yaw joints (frame "platform" on the last)."""
-    import pinocchio as pin
-
-    base = pin.Model()
-    parent = 0
-    for name, joint in zip(_PLATFORM_JOINTS, (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelRZ()),
-                           strict=True):
-        parent = base.addJoint(parent, joint, pin.SE3.Identity(), name)
-        base.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
-    frame = base.addFrame(pin.Frame("platform", parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    return pin.appendModel(base, model, frame, pin.SE3.Identity())
-
-
 def scaling_controller(robot: ScalingRobot, robots_dir: Path | None = None):
-    """PROVISIONAL (until ``srwbc-viz init`` of issue 11 lands, whose output this is to be replaced with):
-    the controller of a :class:`ScalingRobot` with the hierarchy init is to write — a platform_pose task
-    first if the base is planar, per end-effector a translation and a rotation task, a posture task
-    over all joints last (impedance-only) — with the default robot's gains and thresholds of 2× each
-    level's largest reflected mass/inertia at home (so no level starts truncated).
-
-    The Pinocchio model: the URDF, joints that are not revolute/prismatic (continuous wheels, a floating
-    base) and the ``lock`` patterns locked at 0 (``pin.buildReducedModel``), an armature of
-    _PROVISIONAL_ARMATURE where the URDF gives none. Home is the middle of the joint limits (the default
-    robot: its own home).
-
-    Returns (controller, q_home).
-    """
-    import pinocchio as pin
-
+    """The controller of a :class:`ScalingRobot` with the robot model and hierarchy ``srwbc-viz init``
+    writes for it (:func:`srwbc_viz.init.init_robot`, into a temporary folder; the default robot: its own
+    robot.toml and controller.toml). Returns (controller, q_home)."""
     if robot.urdf is None:
-        from srwbc_viz.config import load_robot
-
-        default = RobotModel(load_robot())
-        model, q_home = default.pin_model, default.q_home
+        robot_cfg = load_robot()
+        cfg = load_controller(robot=robot_cfg)
     else:
-        model = pin.buildModelFromUrdf(str((robots_dir or example_robot_data_dir()) / robot.urdf))
-        supported = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
-                     "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
-        lock = [j for j in range(1, model.njoints)
-                if model.joints[j].shortname() not in supported
-                or any(fnmatch.fnmatch(model.names[j], p) for p in robot.lock)]
-        model = pin.buildReducedModel(model, lock, pin.neutral(model))
-        if robot.planar_base:
-            model = _with_planar_base(model)
-        model.armature[model.armature == 0.0] = _PROVISIONAL_ARMATURE
-        # home: the middle of each joint's limits (0 where a joint has none, e.g. the virtual base)
-        lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-        finite = (np.abs(lo) < 2 * np.pi) & (np.abs(hi) < 2 * np.pi) & (hi > lo)
-        q_home = np.where(finite, 0.5 * (lo + hi), 0.0)
+        import tempfile
 
-    def hierarchy(limits):
-        tasks, k = [], 0
-        if robot.planar_base:
-            tasks.append(PlatformPoseTask("platform", "platform", [400.0, 400.0, 100.0], [100.0, 100.0, 40.0],
-                                          limits[k]))
-            k += 1
-        for ee in robot.end_effectors:
-            tasks.append(TranslationTask(f"{ee}_position", ee, 1000.0, 100.0, limits[k]))
-            tasks.append(RotationTask(f"{ee}_orientation", ee, 100.0, 30.0, limits[k + 1]))
-            k += 2
-        tasks.append(PostureTask("posture", 150.0, 20.0, limits[k], joints=list(model.names)[1:],
-                                 impedance_only=True))
-        return tasks
+        from srwbc_viz.init import init_robot
 
-    levels = int(robot.planar_base) + 2 * len(robot.end_effectors) + 1
-    probe = Controller(model, hierarchy([1e12] * levels))
-    reflected = probe.decompose_at(q_home)
-    limits = []
-    for i in range(levels):
-        s = reflected.sigma(i)[: reflected.rank[i]]
-        limits.append(2.0 / float(s[-1]) ** 2)
-    return Controller(model, hierarchy(limits)), q_home
+        with tempfile.TemporaryDirectory(prefix="srwbc-scaling-") as out:
+            result = init_robot((robots_dir or example_robot_data_dir()) / robot.urdf, out, base=robot.base,
+                                lock=robot.lock)
+            robot_cfg = load_robot(result.robot)
+            cfg = load_controller(result.controller, robot_cfg)
+    model = RobotModel(robot_cfg)
+    return Controller.from_config(model.pin_model, cfg), model.q_home
 
 
 def bench_scaling(steps: int = 2000) -> dict:
     """``Controller.step`` (smooth) along a moving trajectory for each of SCALING_ROBOTS, and the exponent
-    k of a least-squares fit of log(median) = k log(n) + c. Robots whose package is not installed are
-    skipped (and listed under ``skipped``)."""
+    k of a least-squares fit of log(median) = k log(n) + c, and ``k_default_largest``, the exponent between the
+    default robot and the largest one. Robots whose package is not installed are skipped (and listed under
+    ``skipped``)."""
     robots_dir = example_robot_data_dir()
     out: dict = {"robots": {}, "skipped": {}}
     for robot in SCALING_ROBOTS:
@@ -378,4 +311,8 @@ def bench_scaling(steps: int = 2000) -> dict:
         n = np.log([r["n"] for r in rows])
         t = np.log([r["median"] for r in rows])
         out["k"] = round(float(np.polyfit(n, t, 1)[0]), 2)
+        small, large = out["robots"].get("default"), max(rows, key=lambda r: r["n"])
+        if small is not None and large["n"] > small["n"]:
+            out["k_default_largest"] = round(float(np.log(large["median"] / small["median"])
+                                                   / np.log(large["n"] / small["n"])), 2)
     return out

@@ -14,13 +14,14 @@ needs_robots = pytest.mark.skipif(bench.example_robot_data_dir() is None,
 @needs_robots
 @pytest.mark.parametrize("robot", bench.SCALING_ROBOTS, ids=lambda r: r.name)
 def test_scaling_robot_starts_with_every_level_fully_active(robot):
-    """Each scaling robot's hierarchy (platform first if planar, a translation and a rotation task per
-    end-effector, posture last over all joints) has thresholds above its reflected inertia at home."""
+    """Each scaling robot's hierarchy, as ``srwbc-viz init`` writes it (platform first if planar, a
+    translation and a rotation task per end-effector, posture last over all joints), has thresholds above
+    its reflected inertia at home."""
     ctrl, q_home = bench.scaling_controller(robot)
     kinds = ctrl.kinds
     assert kinds[-1] == "posture" and ctrl.hierarchy.ends_with_full_posture
-    assert (kinds[0] == "platform_pose") == robot.planar_base
-    assert kinds.count("translation") == kinds.count("rotation") == len(robot.end_effectors)
+    assert (kinds[0] == "platform_pose") == (robot.base == "planar")
+    assert kinds.count("translation") == kinds.count("rotation") >= 1
     d = ctrl.decompose_at(q_home)
     for i in range(d.levels):
         assert d.rank[i] > 0 and np.all(d.activation(i)[: d.rank[i]] == 1.0), ctrl.task_names[i]
@@ -41,4 +42,5 @@ def test_bench_scaling_fits_an_exponent():
     out = bench.bench_scaling(steps=20)
     ns = [row["n"] for row in out["robots"].values()]
     assert ns == sorted(ns) and len(ns) == len(bench.SCALING_ROBOTS)
-    assert np.isfinite(out["k"])
+    assert ns[-1] >= 45  # TIAGo with its hands
+    assert np.isfinite(out["k"]) and np.isfinite(out["k_default_largest"])

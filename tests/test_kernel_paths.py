@@ -19,7 +19,8 @@ MODES = ("smooth", "hard", "dls")
 
 def reference_decomposition(J, M, off, delta, width, mode):
     """(8), (17), (18) in NumPy, level by level as the paper writes them: Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, its SVD
-    (LAPACK), rank at RANK_RTOL of max(σ_max, the level's largest row norm of Jᵢ L⁻ᵀ), shaped J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ, Pᵢ = Pᵢ₋₁ − Vᵢ A Vᵢᵀ."""
+    (LAPACK), rank at RANK_RTOL of max(σ_max, the level's largest row norm of Jᵢ L⁻ᵀ), shaped
+    J̄ᵢ^# = L⁻ᵀ Vᵢ AΣ⁻¹ Uᵢᵀ, Pᵢ = Pᵢ₋₁ − Vᵢ A Vᵢᵀ."""
     n = M.shape[0]
     L = np.linalg.cholesky(M)
     LinvT = np.linalg.inv(L).T
