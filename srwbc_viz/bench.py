@@ -122,7 +122,8 @@ def bench_controller(steps: int = 3000) -> dict:
     dyn, ws = ctrl.dyn, ctrl.workspace
     w = ws.struct
     mode = TRANSITION_MODES[cfg.params.transition]
-    parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "tasks", "decomposition", "mu_derivative",
+    parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "dynamics_in_kernel", "tasks", "decomposition",
+                                                      "mu_derivative",
                                                       "control_law", "B_apply")}
     level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
     y = np.random.default_rng(0).standard_normal(ctrl.msum)
@@ -131,6 +132,8 @@ def bench_controller(steps: int = 3000) -> dict:
     offsets = ws.off.copy()
     for k, (_t, q, dq) in enumerate(traj):
         parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
+        if ctrl.kernel_tree:  # what the step computes instead (the same M, C, g, Jw, dJw, T)
+            parts["dynamics_in_kernel"] += _time(lambda q=q, dq=dq: kernel.rigid_body_terms(w, q, dq), 1)
         t0 = time.perf_counter()
         kernel.gather_rows(w, True)
         kernel.task_errors(w, q)
@@ -149,6 +152,9 @@ def bench_controller(steps: int = 3000) -> dict:
         parts["B_apply"] += _time(lambda: kernel.apply_BT(ws.J, ws.JshT, ws.off, y, z, acc), 1)
         parts["control_law"] += _time(lambda dq=dq: kernel.control_law(w, dq, False), 1)
     result["dynamics_us"] = stats(parts.pop("dynamics"))
+    in_kernel = parts.pop("dynamics_in_kernel")
+    if in_kernel:
+        result["dynamics_in_kernel_us"] = stats(in_kernel)
     result["breakdown_us"] = {k: stats(v)["median"] for k, v in parts.items()}
     medians = [float(np.median(s)) * 1e6 for s in level_samples]
     result["breakdown_us"]["decomposition_per_level"] = {
@@ -168,6 +174,8 @@ def format_table(result: dict) -> str:
         lines.append(f"{key:28s} median {s['median']:8.1f} µs   p99 {s['p99']:8.1f} µs"
                      f"   ({s['steps_with_fading_direction']} steps with a fading direction)")
     lines.append(f"{'dynamics_us':28s} median {result['dynamics_us']['median']:8.1f} µs")
+    if "dynamics_in_kernel_us" in result:
+        lines.append(f"{'dynamics_in_kernel_us':28s} median {result['dynamics_in_kernel_us']['median']:8.1f} µs")
     for key, value in result["breakdown_us"].items():
         if isinstance(value, dict):
             lines.append(f"  {key}:")

@@ -123,10 +123,11 @@ def test_set_gains_marks_a_full_matrix(make_controller):
     assert np.all(np.delete(ctrl.workspace.diag_gains, i) == 1)
 
 
-def test_placements_and_gravity_equal_pinocchio(make_controller, random_states):
-    """The kernel's forward kinematics of the task frames and g(q) (``placements_and_gravity``, from the
-    WORLD joint Jacobians and the subtrees' masses) equal Pinocchio's updateFramePlacement and
-    computeGeneralizedGravity, here and on the example robots without mimic joints (TIAGo: planar base,
+def test_rigid_body_terms_equal_pinocchio(make_controller, random_states):
+    """The kernel's dynamics of the tree (``rigid_body_terms``: M with the armature, the Christoffel
+    Coriolis matrix C, g, the WORLD joint Jacobians and their time variation, the task frames'
+    placements) equal Pinocchio's crba, computeCoriolisMatrix, computeGeneralizedGravity and
+    updateFramePlacement, here and on the example robots without mimic joints (TIAGo: planar base,
     prismatic torso, hands; with mimic joints Pinocchio computes them)."""
     from srwbc_viz import bench
 
@@ -140,21 +141,22 @@ def test_placements_and_gravity_equal_pinocchio(make_controller, random_states):
     for ctrl in controllers:
         assert ctrl.dyn.tree_in_kernel
         ws, dyn = ctrl.workspace, ctrl.dyn
-        for q, _dq in random_states[:6]:
-            q = q[: ctrl.n] if len(q) >= ctrl.n else np.resize(q, ctrl.n)
-            q = q + rng.uniform(-0.5, 0.5, ctrl.n)
-            dyn.update(q, rng.standard_normal(ctrl.n))
-            g, T = dyn.g.copy(), dyn.T.copy()
-            ws.g[:] = np.nan
-            ws.T[:] = np.nan
-            kernel.placements_and_gravity(ws.struct, q)
-            assert np.allclose(ws.g, g, rtol=0, atol=1e-12 * np.abs(g).max())
-            assert np.allclose(ws.T, T, rtol=0, atol=1e-13)
+        for _ in range(6):
+            q = rng.uniform(-1.5, 1.5, ctrl.n)
+            dq = rng.normal(0.0, 1.0, ctrl.n)
+            dyn.update(q, dq)
+            ref = {name: getattr(dyn, name).copy() for name in ("M", "C", "g", "Jw", "dJw", "T")}
+            for name in ref:
+                getattr(ws, name)[...] = 0.0
+            kernel.rigid_body_terms(ws.struct, q, dq)
+            for name, value in ref.items():
+                scale = np.abs(value).max()
+                assert np.allclose(getattr(ws, name), value, rtol=0, atol=1e-13 * scale), (ctrl.n, name)
 
 
 def test_step_with_the_tree_in_the_kernel_equals_pinocchios_path(make_controller, robot):
-    """Controller steps with frame placements and gravity from the kernel equal steps with them from
-    Pinocchio (the path taken when Python needs them first)."""
+    """Controller steps with the dynamics terms from the kernel equal steps with them from Pinocchio
+    (the path taken when Python needs them first)."""
     fast, slow = make_controller(), make_controller()
     slow.kernel_tree = False
     for t, q, dq in moving_trajectory(robot.q_home, 80):

@@ -53,9 +53,9 @@ class Controller:
     Attributes:
         fused: Run a step as one compiled call where possible (default). False runs the kernels one by
             one (the same computation; for comparisons and tests).
-        kernel_tree: Compute the task frames' placements and g(q) inside that call (default, where every
-            joint is 1-DOF revolute or prismatic and Python does not need them first); False: Pinocchio's
-            calls (the same values; for comparisons and tests).
+        kernel_tree: Compute M, C, g, the joints' Jacobians and the task frames' placements inside that
+            call (default, where every joint is 1-DOF revolute or prismatic and Python does not need
+            them first); False: Pinocchio's calls (the same values; for comparisons and tests).
     """
 
     def __init__(self, model: pin.Model, tasks: Sequence[Task | TaskSpec], params: ControllerParams | None = None):
@@ -120,7 +120,7 @@ class Controller:
         kernel.forward_dynamics(ws.L, aux.C, aux.g, dq, np.zeros(self.n), np.empty(self.n))
         kernel.step(w, q, dq, self._mode, 1.0, self.params.mu_rate_limit, False, False, False)
         if self.kernel_tree:  # (an entry point of its own only in tests; its tree is filled only then)
-            kernel.placements_and_gravity(w, q)
+            kernel.rigid_body_terms(w, q, dq)
         ws.Rwarm[:] = np.eye(self.msum)
         _KERNELS_LOADED = True
 
@@ -253,6 +253,7 @@ class Controller:
         kinematics of the last :meth:`step` (or of the current one inside it)."""
         out = np.zeros(self.msum)
         h, model, data = self.hierarchy, self.model, self.dyn.data
+        self.dyn.ensure_placements()
         for w in wrenches:
             try:
                 fid = self._link_frame[w.link]
@@ -288,11 +289,11 @@ class Controller:
         dyn, ws, h = self.dyn, self.workspace, self.hierarchy
         self._dq_last = dq
         fused = self.fused and self.params.mu_mode == "numeric"
-        # Frame placements and g in the one compiled call, unless Python needs them before it (a task
-        # of its own kind, a reference still to hold, wrenches to collocate at the task frames).
+        # The dynamics terms in the one compiled call, unless Python needs them before it (a task of its
+        # own kind, a reference still to hold, wrenches to collocate at the task frames).
         python_rows = h.python_rows
         tree = fused and self.kernel_tree and not (python_rows or self.references.missing or wrenches)
-        dyn.update(q, dq, jacobians=not fused or bool(python_rows), placements=not tree)
+        dyn.update(q, dq, jacobians=not fused or bool(python_rows), pinocchio=not tree)
         if self.references.missing:
             self.references.hold_current(dyn, q)
         if f_ext is not None or tau_ext is not None or wrenches is not None or self._forces_set:

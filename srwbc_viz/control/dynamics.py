@@ -88,6 +88,7 @@ class RobotDynamics:
         self.q = pin.neutral(model)
         self.dq = np.zeros(self.n)
         self.updates = 0
+        self._data_at_q = False
         self._coriolis_fills_jacobians = self._check_coriolis_fills_jacobians()
         # (not with mimic joints: their placements follow their masters' coordinates, which the kernel's tree
         # does not model; Pinocchio computes T, g and the frame Jacobians then)
@@ -99,7 +100,7 @@ class RobotDynamics:
         if jm.nq != 1 or jm.nv != 1:
             return None
         jd = jm.createData()
-        jm.calc(jd, np.zeros(1))
+        jm.calc(jd, pin.neutral(self.model))
         S = np.asarray(jd.S).ravel()  # motion subspace: (linear, angular)
         lin, ang = S[:3], S[3:]
         for revolute, axis, other in ((True, ang, lin), (False, lin, ang)):
@@ -109,7 +110,7 @@ class RobotDynamics:
 
     def fill_tree(self, ws) -> bool:
         r"""The model's tree into a kernel workspace (``j_*``, ``f_*``, ``gravity``), for
-        :func:`kernel.placements_and_gravity`; False (nothing written) unless every joint is 1-DOF
+        :func:`kernel.rigid_body_terms`; False (nothing written) unless every joint is 1-DOF
         revolute or prismatic."""
         if not self.tree_in_kernel:
             return False
@@ -124,6 +125,8 @@ class RobotDynamics:
             ws.j_place[k] = model.jointPlacements[j].homogeneous
             ws.j_mass[k] = model.inertias[j].mass
             ws.j_com[k] = model.inertias[j].lever
+            ws.j_inertia[k] = model.inertias[j].inertia
+            ws.j_armature[k] = model.armature[model.joints[j].idx_v]
         for f, fid in enumerate(self.frame_ids):
             frame = model.frames[fid]
             ws.f_parent[f] = frame.parentJoint - 1
@@ -149,25 +152,33 @@ class RobotDynamics:
         pin.computeCoriolisMatrix(model, self.data, q, dq)
         return bool(np.array_equal(ref.J, self.data.J) and np.array_equal(ref.dJ, self.data.dJ))
 
-    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True, placements: bool = True) -> None:
+    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True, pinocchio: bool = True) -> None:
         """All terms at (q, q̇); with ``jacobians=False`` all but J6 and dJ6 (the caller computes them
-        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does); with
-        ``placements=False`` also neither T nor g (the caller's :func:`kernel.placements_and_gravity`
-        writes them, for a model with ``tree_in_kernel``: one kernel pass instead of a Pinocchio call
-        per task frame and one for gravity)."""
-        model, data = self.model, self.data
+        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does).
+        ``pinocchio=False`` (a model with ``tree_in_kernel``): none of them — the caller's
+        :func:`kernel.rigid_body_terms` writes M, C, g, Jw, dJw and T, one compiled pass instead of
+        Pinocchio's calls; ``data`` is then not updated (see :meth:`ensure_placements`)."""
         self.q, self.dq = q, dq
         self.updates += 1
+        self._data_at_q = pinocchio
+        if not pinocchio:
+            return
+        model, data = self.model, self.data
         pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
         if not self._coriolis_fills_jacobians:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
-        if placements:
-            self._frames(True, dq, jacobians)
+        self._frames(True, dq, jacobians)
         M = pin.crba(model, data, q, *self._crba_args)
         if not self._full_M:
             self.M[:] = np.triu(M) + np.triu(M, 1).T
-        if placements:
-            pin.computeGeneralizedGravity(model, data, q)
+        pin.computeGeneralizedGravity(model, data, q)
+
+    def ensure_placements(self) -> None:
+        """Pinocchio's joint placements (``data.oMi``) at the last update's q, for callers of Pinocchio's
+        frame functions after an update that left them to the kernel."""
+        if not self._data_at_q:
+            pin.forwardKinematics(self.model, self.data, self.q)
+            self._data_at_q = True
 
     def _crba(self, q: np.ndarray) -> None:
         M = pin.crba(self.model, self.data, q, *self._crba_args)
@@ -178,6 +189,7 @@ class RobotDynamics:
         """Only frame poses, Jacobians and their time derivatives at (q, q̇) (no M, C, g)."""
         self.q, self.dq = q, dq
         self.updates += 1
+        self._data_at_q = True
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         self._frames(True, dq)
 
@@ -186,6 +198,7 @@ class RobotDynamics:
         model, data = self.model, self.data
         self.q, self.dq = q, self._zeros
         self.updates += 1
+        self._data_at_q = True
         pin.computeJointJacobians(model, data, q)
         self._frames(False)
         self._crba(q)
@@ -194,6 +207,7 @@ class RobotDynamics:
         """Only joint and task-frame placements at q (forward kinematics; for drawing)."""
         self.q, self.dq = q, self._zeros
         self.updates += 1
+        self._data_at_q = True
         pin.forwardKinematics(self.model, self.data, q)
         for k, fid in enumerate(self.frame_ids):
             self.T[k] = pin.updateFramePlacement(self.model, self.data, fid).homogeneous

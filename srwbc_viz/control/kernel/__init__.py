@@ -4,7 +4,8 @@ r"""The controller's per-step numerics, compiled with numba, in rooms that follo
 module             computes
 =================  ==========================================================================
 ``linalg``         Cholesky M = L Lᵀ, L⁻¹, one-sided Jacobi SVD, range basis of Pᵢ, log3
-``kinematics``     frame Jacobians and J̇ from Pinocchio's joint Jacobians, task errors x̃ᵢ
+``rigid_body``     M, C, g, joint Jacobians and J̇, frame placements of a revolute/prismatic tree (1)
+``kinematics``     frame Jacobians and J̇ from the joints' Jacobians, task errors x̃ᵢ
 ``decomposition``  weighted SVD (8), activation (17), shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b)
 ``derivative``     numerical d/dt J̄^# with a rate limiter, for μ (12b) (Remark 2)
 ``law``            control law (21), (23a)–(23e), (24), null-space compliance (30), B·y (19)–(20)
@@ -28,7 +29,6 @@ from srwbc_viz.control.kernel.kinematics import (
     KIND_TRANSLATION,
     frame_jacobians,
     gather_rows,
-    placements_and_gravity,
     task_errors,
 )
 from srwbc_viz.control.kernel.law import apply_B, apply_BT, control_law, forward_dynamics
@@ -41,6 +41,7 @@ from srwbc_viz.control.kernel.linalg import (
     svd_rows,
     wrap_angle,
 )
+from srwbc_viz.control.kernel.rigid_body import rigid_body_terms
 from srwbc_viz.control.kernel.step import step
 from srwbc_viz.control.kernel.workspace import LAYOUT, REPORTED, Field, Workspace
 
@@ -72,8 +73,8 @@ __all__ = [
     "gather_rows",
     "log3",
     "lower_inverse",
-    "placements_and_gravity",
     "range_basis",
+    "rigid_body_terms",
     "sources_hash",
     "step",
     "svd_rows",

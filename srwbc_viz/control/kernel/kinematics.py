@@ -12,103 +12,10 @@ from srwbc_viz.control.kernel.jit import jit
 from srwbc_viz.control.kernel.linalg import log3, wrap_angle
 
 __all__ = ["KIND_OTHER", "KIND_PLATFORM", "KIND_POSTURE", "KIND_ROTATION", "KIND_TRANSLATION", "frame_jacobians",
-           "gather_rows", "placements_and_gravity", "task_errors"]
+           "gather_rows", "task_errors"]
 
 # Task kinds with errors computed in the kernel (srwbc_viz.control.tasks documents the coordinates).
 KIND_PLATFORM, KIND_TRANSLATION, KIND_ROTATION, KIND_POSTURE, KIND_OTHER = 0, 1, 2, 3, -1
-
-
-@jit
-def placements_and_gravity(w, q):
-    r"""Joint and task-frame placements and the generalized gravity g(q) of (1), from the model's tree.
-
-    Joints are 1-DOF, revolute or prismatic: T_world_j = T_world_parent · X_j · exp(Sⱼ qⱼ) with X_j the
-    joint's placement in its parent (Pinocchio's forward kinematics); a task frame is
-    T_world_frame = T_world_joint · X_frame (``updateFramePlacement``). Gravity: with V = −Σ_b m_b g₀ᵀ c_b,
-    gⱼ = ∂V/∂qⱼ = −g₀ᵀ (m_sub vⱼ + ωⱼ × h_sub), where (vⱼ, ωⱼ) is joint j's column of Pinocchio's
-    WORLD Jacobian ``Jw`` (the velocity of the point at the world origin and the angular velocity) and
-    m_sub, h_sub = Σ m_b c_b the mass and first mass moment of the bodies joint j moves (its subtree).
-    Writes ``w.T`` and ``w.g`` (what ``computeGeneralizedGravity`` and ``updateFramePlacement`` give).
-    """
-    oMi, par, jq, rev, axis, place = w.oMi, w.j_parent, w.j_q, w.j_revolute, w.j_axis, w.j_place
-    mass, com, sub, Jw, g, g0 = w.j_mass, w.j_com, w.sub_mh, w.Jw, w.g, w.gravity
-    T, fpar, fplace = w.T, w.f_parent, w.f_place
-    n = par.shape[0]
-    Rl = np.empty((3, 3))
-    pl = np.empty(3)
-    for j in range(n):
-        x = q[jq[j]]
-        X = place[j]
-        ax, ay, az = axis[j, 0], axis[j, 1], axis[j, 2]
-        if rev[j]:  # X · [exp([a]× x), 0]: Rodrigues, R = c I + s [a]× + (1 − c) a aᵀ
-            c, s = np.cos(x), np.sin(x)
-            v = 1.0 - c
-            E00, E01, E02 = c + v * ax * ax, v * ax * ay - s * az, v * ax * az + s * ay
-            E10, E11, E12 = v * ax * ay + s * az, c + v * ay * ay, v * ay * az - s * ax
-            E20, E21, E22 = v * ax * az - s * ay, v * ay * az + s * ax, c + v * az * az
-            for a in range(3):
-                x0, x1, x2 = X[a, 0], X[a, 1], X[a, 2]
-                Rl[a, 0] = x0 * E00 + x1 * E10 + x2 * E20
-                Rl[a, 1] = x0 * E01 + x1 * E11 + x2 * E21
-                Rl[a, 2] = x0 * E02 + x1 * E12 + x2 * E22
-                pl[a] = X[a, 3]
-        else:  # X · [I, a x]
-            for a in range(3):
-                Rl[a, 0], Rl[a, 1], Rl[a, 2] = X[a, 0], X[a, 1], X[a, 2]
-                pl[a] = X[a, 3] + (X[a, 0] * ax + X[a, 1] * ay + X[a, 2] * az) * x
-        p = par[j]
-        out = oMi[j]
-        if p < 0:
-            for a in range(3):
-                for b in range(3):
-                    out[a, b] = Rl[a, b]
-                out[a, 3] = pl[a]
-        else:
-            P = oMi[p]
-            for a in range(3):
-                for b in range(3):
-                    out[a, b] = P[a, 0] * Rl[0, b] + P[a, 1] * Rl[1, b] + P[a, 2] * Rl[2, b]
-                out[a, 3] = P[a, 0] * pl[0] + P[a, 1] * pl[1] + P[a, 2] * pl[2] + P[a, 3]
-        for b in range(3):
-            out[3, b] = 0.0
-        out[3, 3] = 1.0
-    for f in range(fpar.shape[0]):
-        j = fpar[f]
-        X = fplace[f]
-        out = T[f]
-        if j < 0:
-            for a in range(4):
-                for b in range(4):
-                    out[a, b] = X[a, b]
-            continue
-        P = oMi[j]
-        for a in range(3):
-            for b in range(3):
-                out[a, b] = P[a, 0] * X[0, b] + P[a, 1] * X[1, b] + P[a, 2] * X[2, b]
-            out[a, 3] = P[a, 0] * X[0, 3] + P[a, 1] * X[1, 3] + P[a, 2] * X[2, 3] + P[a, 3]
-        for b in range(3):
-            out[3, b] = 0.0
-        out[3, 3] = 1.0
-    for j in range(n):  # each body's mass and first moment m c (world), then summed over subtrees
-        P = oMi[j]
-        m = mass[j]
-        cx, cy, cz = com[j, 0], com[j, 1], com[j, 2]
-        sub[j, 0] = m
-        for a in range(3):
-            sub[j, 1 + a] = m * (P[a, 0] * cx + P[a, 1] * cy + P[a, 2] * cz + P[a, 3])
-    for j in range(n - 1, -1, -1):  # (parents come before their children)
-        p = par[j]
-        if p >= 0:
-            for a in range(4):
-                sub[p, a] += sub[j, a]
-    for j in range(n):
-        k = jq[j]
-        m, hx, hy, hz = sub[j, 0], sub[j, 1], sub[j, 2], sub[j, 3]
-        wx, wy, wz = Jw[3, k], Jw[4, k], Jw[5, k]
-        gx = m * Jw[0, k] + wy * hz - wz * hy
-        gy = m * Jw[1, k] + wz * hx - wx * hz
-        gz = m * Jw[2, k] + wx * hy - wy * hx
-        g[k] = -(g0[0] * gx + g0[1] * gy + g0[2] * gz)
 
 
 @jit

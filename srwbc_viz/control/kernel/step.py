@@ -9,8 +9,9 @@ from __future__ import annotations
 from srwbc_viz.control.kernel.decomposition import decompose
 from srwbc_viz.control.kernel.derivative import differentiate_jsharp
 from srwbc_viz.control.kernel.jit import jit
-from srwbc_viz.control.kernel.kinematics import frame_jacobians, gather_rows, placements_and_gravity, task_errors
+from srwbc_viz.control.kernel.kinematics import frame_jacobians, gather_rows, task_errors
 from srwbc_viz.control.kernel.law import control_law
+from srwbc_viz.control.kernel.rigid_body import rigid_body_terms
 
 __all__ = ["step"]
 
@@ -25,10 +26,11 @@ def step(w, q, dq, mode, dt, rate_limit, history, nsc, tree):
         q, dq: The state (n,) (F^ext and τ^ext are in the workspace: ``w.fext``, ``w.tau_ext``).
         mode: SMOOTH, HARD or DLS. dt, rate_limit, history: as in ``differentiate_jsharp``.
         nsc: null-space compliance (30) on the last level.
-        tree: compute the task frames' placements and g here (``placements_and_gravity``), not in Python.
+        tree: compute M, C, g, the joints' Jacobians and the task frames' placements here
+            (``rigid_body_terms``) instead of in Pinocchio.
     """
     if tree:
-        placements_and_gravity(w, q)
+        rigid_body_terms(w, q, dq)
     if w.frames_given[0] == 0:
         frame_jacobians(w.Jw, w.dJw, dq, w.T[:, :3, 3], w.support, w.J6, w.dJ6, True)
     gather_rows(w, True)

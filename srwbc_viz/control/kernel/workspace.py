@@ -109,7 +109,7 @@ LAYOUT: tuple[Field, ...] = (
     Field("support", "i8", ("F", "n"), "1 where a joint moves the frame", bound=True),
     Field("J6", "f8", ("F", 6, "n"), "frame Jacobians, LOCAL_WORLD_ALIGNED", bound=True),
     Field("dJ6", "f8", ("F", 6, "n"), "their time derivatives", bound=True),
-    # ---- the model's tree, for placements and gravity in the kernel (set once, RobotDynamics.fill_tree)
+    # ---- the model's tree, for its dynamics in the kernel (set once, RobotDynamics.fill_tree)
     Field("j_parent", "i8", ("n",), "parent of joint j (−1: the world), joints in Pinocchio's order"),
     Field("j_q", "i8", ("n",), "index of joint j's coordinate in q, q̇, τ"),
     Field("j_revolute", "i8", ("n",), "1: revolute about j_axis, 0: prismatic along it"),
@@ -117,11 +117,16 @@ LAYOUT: tuple[Field, ...] = (
     Field("j_place", "f8", ("n", 4, 4), "placement of joint j in its parent's frame at qⱼ = 0"),
     Field("j_mass", "f8", ("n",), "mass of the body joint j carries [kg]"),
     Field("j_com", "f8", ("n", 3), "its centre of mass in the joint frame [m]"),
+    Field("j_inertia", "f8", ("n", 3, 3), "its rotational inertia about the centre of mass, joint frame [kg m²]"),
+    Field("j_armature", "f8", ("n",), "rotor inertia added to Mⱼⱼ [kg m² or kg]"),
     Field("f_parent", "i8", ("F",), "joint carrying each task frame (−1: the world)"),
     Field("f_place", "f8", ("F", 4, 4), "task frame placement in that joint's frame"),
     Field("gravity", "f8", (3,), "gravity vector g₀ [m/s²], world axes"),
     Field("oMi", "f8", ("n", 4, 4), "scratch: joint placements T_world_joint"),
-    Field("sub_mh", "f8", ("n", 4), "scratch: mass and first mass moment Σ m c of each joint's subtree"),
+    Field("j_vel", "f8", ("n", 6), "scratch: spatial velocity of each joint's body (world, at the origin)"),
+    Field("j_IC", "f8", ("n", 6, 6), "scratch: spatial inertia of each joint's subtree (world)"),
+    Field("j_BC", "f8", ("n", 6, 6), "scratch: its Coriolis operator Σ B (see kernel.rigid_body)"),
+    Field("j_sc", "f8", (6, 6), "scratch: spatial vectors"),
 )
 
 #: The fields a step reports (the head of the float buffer).
