@@ -8,6 +8,8 @@ diagonals. Each must give what the direct computation gives.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -68,6 +70,34 @@ def test_decomposition_equals_a_plain_numpy_reference(make_controller, random_st
             assert_same_decomposition(d, *ref)
         if tasks is not None and mode != "hard":
             assert fractional >= 4  # the non-projector paths ran
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_posture_task_in_another_joint_order_equals_the_reference(make_controller, robot, mode):
+    """A posture task over all joints listed in another order than the model's (Jᵢ = Π, a permutation,
+    as ``srwbc-viz init`` writes TIAGo's; the fast identity paths with qidx/qinv): along a moving
+    trajectory, the warm-started steps' σ, activations, ranks and J̄^# equal the NumPy reference."""
+    from srwbc_viz.control import Controller
+
+    base = make_controller(transition=mode)
+    specs = [t.spec for t in base.tasks]
+    posture = specs[-1]
+    joints = list(base.tasks[-1].joints)
+    order = np.random.default_rng(2).permutation(len(joints))
+    def permuted(x):
+        a = np.asarray(x, dtype=float)
+        return a.tolist() if a.ndim == 0 else (a[order] if a.ndim == 1 else a[np.ix_(order, order)]).tolist()
+
+    specs[-1] = dataclasses.replace(posture, options={**posture.options, "joints": [joints[k] for k in order]},
+                                    stiffness=permuted(posture.stiffness), damping=permuted(posture.damping))
+    ctrl = Controller(robot.pin_model, specs, base.params)
+    assert ctrl.workspace.identity[-1] == 1 and not ctrl.tasks[-1].is_identity
+    for k, (t, q, dq) in enumerate(moving_trajectory(robot.q_home, 300)):
+        ctrl.step(q, dq, t)
+        if k % 30 == 29:
+            d = ctrl.decomposition()
+            ref = reference_decomposition(d.J, d.M, d.off, ctrl.thresholds, ctrl.workspace.width, mode)
+            assert_same_decomposition(d, *ref)
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -85,12 +85,14 @@ class Hierarchy:
         ws.slot[:] = [t.slot if isinstance(t, FrameTask) else -1 for t in self.tasks]
         ws.frame_dst[:] = [self.offsets[i] + k for i in self.frame_tasks for k in range(self.tasks[i].dim)]
         ws.frame_src[:] = [6 * self.tasks[i].slot + row for i in self.frame_tasks for row in self.tasks[i].rows]
-        ws.identity[:] = [isinstance(t, PostureTask) and t.is_identity for t in self.tasks]
+        ws.identity[:] = [isinstance(t, PostureTask) and t.covers_all_joints for t in self.tasks]
         ws.ff_on[:] = [not t.spec.impedance_only for t in self.tasks]
         ws.dyn_on[:] = ws.ff_on
         for i, t in enumerate(self.tasks):
             if isinstance(t, PostureTask):
                 s = self.block(i)
                 ws.qidx[s] = t.index
+                if t.covers_all_joints:
+                    ws.qinv[s] = np.argsort(t.index)
                 for J in (ws.J, *constant_rows):
                     t.jacobian(None, J[s])

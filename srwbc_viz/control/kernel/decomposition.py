@@ -144,10 +144,11 @@ def _warm_basis(VT, VT_hist, hist, extrapolate, o, count, live, nl, QT) -> bool:
 
 
 @jit
-def _complement_jsharp(L, VT, live, nl, UT, act, o, d, W, JshT):
-    r"""(J̄^#)ᵀ of an identity level (m = n) below a projector: I − W Wᵀ − Σⱼ (1 − aⱼ) uⱼ uⱼᵀ with W
-    (rows) an orthonormal basis of {L vₜ : t live} (modified Gram–Schmidt, twice) and uⱼ, aⱼ the
-    level's d directions (rows o + j of UT). W: scratch (n, n)."""
+def _complement_jsharp(L, VT, live, nl, UT, act, o, d, qidx, qinv, W, JshT):
+    r"""(J̄^#)ᵀ of an identity level (Jᵢ = Π, m = n) below a projector: Π (I − W Wᵀ − Σⱼ (1 − aⱼ) ũⱼ ũⱼᵀ)
+    with W (rows) an orthonormal basis of {L vₜ : t live} (modified Gram–Schmidt, twice), uⱼ, aⱼ the
+    level's d directions (rows o + j of UT) and ũⱼ = Πᵀ uⱼ (in joint order: ũⱼ[k] = uⱼ[qinv[k]]).
+    Row a of the result is row qidx[a] of the bracket. W: scratch (n, n)."""
     n = L.shape[0]
     for t in range(nl):
         vt = VT[live[t]]
@@ -174,12 +175,13 @@ def _complement_jsharp(L, VT, live, nl, UT, act, o, d, W, JshT):
                 wt[k] *= inv
     for a in range(n):
         out = JshT[o + a]
+        ja = qidx[o + a]
         for k in range(n):
             out[k] = 0.0
-        out[a] = 1.0
+        out[ja] = 1.0
         for t in range(nl):
             wt = W[t]
-            coef = wt[a]
+            coef = wt[ja]
             for k in range(n):
                 out[k] -= coef * wt[k]
         for j in range(d):
@@ -189,7 +191,7 @@ def _complement_jsharp(L, VT, live, nl, UT, act, o, d, W, JshT):
             uj = UT[o + j]
             coef = (1.0 - aj) * uj[o + a]
             for k in range(n):
-                out[k] -= coef * uj[o + k]
+                out[k] -= coef * uj[o + qinv[o + k]]
 
 
 @jit
@@ -199,8 +201,9 @@ def decompose(w, mode, extrapolate=False):
     Reads M, J, off, delta, width, identity of the workspace ``w``; writes L, LinvT, JshT, UT, sig, act,
     VT, rank (see the module docstring), Rwarm: the left singular vectors of this call (one per row),
     the warm start of the next (the rotations left to do are then small; identity blocks are a valid cold start), and
-    warm. ``identity``: per level, whether Jᵢ = I (a posture task over all joints in order); only
-    affects speed: with Pᵢ₋₁ an exact projector, such a level's J̄ᵢ^# = Uᵢ A Uᵢᵀ (below).
+    warm. ``identity``: per level, whether Jᵢ = Π, a permutation of I (a posture task over all joints,
+    row a on joint qidx[a], qinv the inverse); only affects speed: with Pᵢ₋₁ an exact projector, such a
+    level's J̄ᵢ^# = Πᵀ Uᵢ A Uᵢᵀ (below).
 
     A level decomposed in a basis of range(Pᵢ₋₁) is warm-started in one of two ways (``warm``): if
     Pᵢ₋₁ is a projector of the same rank as at the last call, the basis is that call's Vᵢ projected
@@ -211,7 +214,7 @@ def decompose(w, mode, extrapolate=False):
     Jacobi rotations start from that call's R. Either way the same range and matrix, so the same SVD up
     to the signs the rotations settle on, with fewer sweeps.
     """
-    M, J, off, delta, width, identity = w.M, w.J, w.off, w.delta, w.width, w.identity
+    M, J, off, delta, width, identity, qidx, qinv = w.M, w.J, w.off, w.delta, w.width, w.identity, w.qidx, w.qinv
     L, LinvT, JshT, UT, VT, sig, act, rank = w.L, w.LinvT, w.JshT, w.UT, w.VT, w.sig, w.act, w.rank
     Rwarm, warm, pivots, dims, Jh0, P, live = w.Rwarm, w.warm, w.pivots, w.dims, w.Jh0, w.P, w.live
     VT_hist, hist, order = w.VT_hist, w.hist, w.order
@@ -306,11 +309,11 @@ def decompose(w, mode, extrapolate=False):
                         qcl = QT[c, l]
                         for k in range(n):
                             S[c, k] += qcl * P[l, k]
-            if identity[i]:  # Ĵ⁰ᵢ = L⁻ᵀ: Xᵀ[c, a] = S[c] · (row a of L⁻ᵀ)
+            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ)
                 for c in range(d):
                     Sc = S[c]
                     for a in range(m):
-                        row = LinvT[a]
+                        row = LinvT[qidx[o + a]]
                         acc = 0.0
                         for k in range(n):
                             acc += Sc[k] * row[k]
@@ -463,7 +466,7 @@ def decompose(w, mode, extrapolate=False):
             # rest, {x : (L vₜ)ᵀ x = 0}. With fewer such directions than columns of Uᵢ (fingers: 9 vs 40)
             # J̄ᵢ^# = I − W Wᵀ − Σⱼ (1 − aⱼ) uⱼ uⱼᵀ, W an orthonormal basis of {L vₜ}: n² (nl + fading)
             # products instead of n² d.
-            _complement_jsharp(L, VT, live, nl, UT, act, o, d, Z, JshT)
+            _complement_jsharp(L, VT, live, nl, UT, act, o, d, qidx, qinv, Z, JshT)
             na = -1
         else:
             na = 0
@@ -475,9 +478,9 @@ def decompose(w, mode, extrapolate=False):
             for a in range(m):
                 Ul[na, a] = coef * UT[o + j, o + a]
             if identity[i] and projector and d < m:
-                # Jᵢ = I and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Uᵢ Σᵢ (no product)
+                # Jᵢ = Π and Pᵢ₋₁ a projector: Xᵀ = Qᵀ L⁻¹ Πᵀ, so L⁻ᵀ Vᵢ = L⁻ᵀ Q R = Πᵀ Uᵢ Σᵢ (no product)
                 for k in range(n):
-                    Z[na, k] = sig[o + j] * UT[o + j, o + k]
+                    Z[na, k] = sig[o + j] * UT[o + j, o + qinv[o + k]]
             else:
                 vj = VT[o + j]
                 for rr in range(n):  # (L⁻ᵀ v)[rr] = Σ_k L⁻ᵀ[rr, k] v[k] (full rows, zero below the

@@ -59,6 +59,13 @@ def lower_inverse(L: np.ndarray, Li: np.ndarray) -> None:
             Li[i, j] *= inv
 
 
+#: Cyclic Jacobi converges quadratically: a sweep whose rotations all had |cos| below COARSE_EXIT
+#: leaves none above ~COARSE_EXIT² (the coarse sweeps' threshold), one below FINE_EXIT none above
+#: ~FINE_EXIT² (round-off), so no sweep is needed to find that out.
+COARSE_EXIT = 1e-4
+FINE_EXIT = 1e-7
+
+
 @jit
 def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarray, warm: bool = False,
              coarse: float = 0.0, sort: bool = True) -> None:
@@ -77,7 +84,8 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
     pairs first keeps them from re-tilting, in a later sweep, the many nearly orthogonal pairs already
     done (the full sweeps then rotate each of those once). The stopping rule is the same: the result
     too. ``sort=False`` leaves the rows in the order the rotations took them to (each stays near its
-    starting row when the rows were nearly orthogonal).
+    starting row when the rows were nearly orthogonal). A sweep whose largest rotated |cos| is below
+    COARSE_EXIT (FINE_EXIT in the full sweeps) is the last of its phase (see there).
     """
     if not warm:
         for i in range(count):
@@ -85,6 +93,7 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
                 RT[i, j] = 1.0 if i == j else 0.0
     tol = coarse if coarse > 0.0 else 1e-15
     for _sweep in range(60):
+        largest = 0.0  # largest |cos| rotated in this sweep
         # squared row norms, recomputed each sweep and updated exactly by each rotation in between
         for j in range(count):
             Aj = A[j]
@@ -103,9 +112,12 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
                     gamma += Ap[k] * Aq[k]
                 alpha = s[p]
                 beta = s[q]
-                if gamma == 0.0 or abs(gamma) <= tol * np.sqrt(alpha * beta):
+                root = np.sqrt(alpha * beta)
+                if gamma == 0.0 or abs(gamma) <= tol * root:
                     continue
                 rotated = True
+                if abs(gamma) > largest * root:
+                    largest = abs(gamma) / root if root > 0.0 else 1.0
                 zeta = (beta - alpha) / (2.0 * gamma)
                 t = 1.0 / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
                 if zeta < 0.0:
@@ -125,7 +137,7 @@ def svd_rows(A: np.ndarray, count: int, length: int, RT: np.ndarray, s: np.ndarr
                     Rq[k] = sn * rp + c * rq
                 s[p] = alpha - t * gamma
                 s[q] = beta + t * gamma
-        if not rotated:
+        if not rotated or largest < (FINE_EXIT if tol == 1e-15 else COARSE_EXIT):
             if tol == 1e-15:
                 break
             tol = 1e-15  # the large pairs are done: now every pair
