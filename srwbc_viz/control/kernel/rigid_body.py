@@ -151,28 +151,52 @@ def rigid_body_terms(w, q, dq):
         for a in range(3):
             for b in range(3):
                 I[3 + a, 3 + b] += m * ((cc if a == b else 0.0) - cv[a] * cv[b])
-        # ---- B = ½ (v ×* I − I v× + (I v) ×̄*), column by column: B eₑ = ½ (v ×* I eₑ − I (v × eₑ) + eₑ ×* I v)
+        # ---- B = ½ (v ×* I − I v× + (I v) ×̄*), column by column: B eₑ = ½ (v ×* (I eₑ) − I (v × eₑ) + eₑ ×* (I v)),
+        # with v × eₑ a column of [v×] = [[ω×, v_lin×], [0, ω×]] (two or four nonzeros) and eₑ ×* h (h = I v)
+        # a column of [[0, −[h_lin]×], [−[h_lin]×, −[h_ang]×]]
         B = BC[j]
         for a in range(6):
             acc = 0.0
             for b in range(6):
                 acc += I[a, b] * vj[b]
             Iv[a] = acc
+        lx, ly, lz, wx, wy, wz = vj[0], vj[1], vj[2], vj[3], vj[4], vj[5]
         for e in range(6):
             for a in range(6):
                 t6[a] = I[a, e]
             _cross_force(vj, t6, f)  # v ×* (I eₑ)
             for a in range(6):
-                t6[a] = 1.0 if a == e else 0.0
-            _cross_motion(vj, t6, h6)  # v × eₑ
-            for a in range(6):
-                acc = 0.0
-                for b in range(6):
-                    acc += I[a, b] * h6[b]
-                f[a] -= acc
-            _cross_force(t6, Iv, h6)  # eₑ ×* (I v)
-            for a in range(6):
-                B[a, e] = 0.5 * (f[a] + h6[a])
+                B[a, e] = f[a]
+        for a in range(6):  # − I (v × eₑ)
+            Ia = I[a]
+            B[a, 0] -= Ia[1] * wz - Ia[2] * wy
+            B[a, 1] -= Ia[2] * wx - Ia[0] * wz
+            B[a, 2] -= Ia[0] * wy - Ia[1] * wx
+            B[a, 3] -= Ia[1] * lz - Ia[2] * ly + Ia[4] * wz - Ia[5] * wy
+            B[a, 4] -= Ia[2] * lx - Ia[0] * lz + Ia[5] * wx - Ia[3] * wz
+            B[a, 5] -= Ia[0] * ly - Ia[1] * lx + Ia[3] * wy - Ia[4] * wx
+        h0, h1, h2, h3, h4, h5 = Iv[0], Iv[1], Iv[2], Iv[3], Iv[4], Iv[5]
+        B[4, 0] -= h2
+        B[5, 0] += h1
+        B[3, 1] += h2
+        B[5, 1] -= h0
+        B[3, 2] -= h1
+        B[4, 2] += h0
+        B[1, 3] -= h2
+        B[2, 3] += h1
+        B[4, 3] -= h5
+        B[5, 3] += h4
+        B[0, 4] += h2
+        B[2, 4] -= h0
+        B[3, 4] += h5
+        B[5, 4] -= h3
+        B[0, 5] -= h1
+        B[1, 5] += h0
+        B[3, 5] -= h4
+        B[4, 5] += h3
+        for a in range(6):
+            for e in range(6):
+                B[a, e] *= 0.5
     # ---- composite inertias I^C and B^C (children come after their parents)
     for j in range(n - 1, -1, -1):
         p = par[j]
