@@ -6,8 +6,11 @@ variants are compared within one run.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +18,8 @@ from srwbc_viz.config import load_controller, load_robot
 from srwbc_viz.control import TRANSITION_MODES, Controller, kernel
 from srwbc_viz.model import RobotModel
 
-__all__ = ["StealMeter", "bench_controller", "bench_headless", "bench_loop", "moving_trajectory", "stats"]
+__all__ = ["SCALING_ROBOTS", "ScalingRobot", "StealMeter", "bench_controller", "bench_headless", "bench_loop",
+           "bench_scaling", "example_robot_data_dir", "moving_trajectory", "scaling_controller", "stats"]
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -118,14 +122,18 @@ def bench_controller(steps: int = 3000) -> dict:
     dyn, ws = ctrl.dyn, ctrl.workspace
     w = ws.struct
     mode = TRANSITION_MODES[cfg.params.transition]
-    parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "tasks", "decomposition", "mu_derivative",
+    parts: dict[str, list[float]] = {k: [] for k in ("dynamics", "dynamics_in_kernel", "tasks", "decomposition",
+                                                      "mu_derivative",
                                                       "control_law", "B_apply")}
     level_samples: list[list[float]] = [[] for _ in range(len(ctrl.tasks) + 1)]
     y = np.random.default_rng(0).standard_normal(ctrl.msum)
     z = np.zeros(ctrl.msum)
+    acc = np.zeros(ctrl.n)
     offsets = ws.off.copy()
     for k, (_t, q, dq) in enumerate(traj):
         parts["dynamics"] += _time(lambda q=q, dq=dq: dyn.update(q, dq), 1)
+        if ctrl.kernel_tree:  # what the step computes instead (the same M, C, g, Jw, dJw, T)
+            parts["dynamics_in_kernel"] += _time(lambda q=q, dq=dq: kernel.rigid_body_terms(w, q, dq), 1)
         t0 = time.perf_counter()
         kernel.gather_rows(w, True)
         kernel.task_errors(w, q)
@@ -141,9 +149,12 @@ def bench_controller(steps: int = 3000) -> dict:
             kernel.decompose(w, mode)
         parts["mu_derivative"] += _time(lambda k=k: kernel.differentiate_jsharp(w, 1e-3, ctrl.params.mu_rate_limit,
                                                                                k > 0), 1)
-        parts["B_apply"] += _time(lambda: kernel.apply_B(ws.J, ws.Jsh, ws.off, y, z), 1)
+        parts["B_apply"] += _time(lambda: kernel.apply_BT(ws.J, ws.JshT, ws.off, y, z, acc), 1)
         parts["control_law"] += _time(lambda dq=dq: kernel.control_law(w, dq, False), 1)
     result["dynamics_us"] = stats(parts.pop("dynamics"))
+    in_kernel = parts.pop("dynamics_in_kernel")
+    if in_kernel:
+        result["dynamics_in_kernel_us"] = stats(in_kernel)
     result["breakdown_us"] = {k: stats(v)["median"] for k, v in parts.items()}
     medians = [float(np.median(s)) * 1e6 for s in level_samples]
     result["breakdown_us"]["decomposition_per_level"] = {
@@ -163,12 +174,23 @@ def format_table(result: dict) -> str:
         lines.append(f"{key:28s} median {s['median']:8.1f} µs   p99 {s['p99']:8.1f} µs"
                      f"   ({s['steps_with_fading_direction']} steps with a fading direction)")
     lines.append(f"{'dynamics_us':28s} median {result['dynamics_us']['median']:8.1f} µs")
+    if "dynamics_in_kernel_us" in result:
+        lines.append(f"{'dynamics_in_kernel_us':28s} median {result['dynamics_in_kernel_us']['median']:8.1f} µs")
     for key, value in result["breakdown_us"].items():
         if isinstance(value, dict):
             lines.append(f"  {key}:")
             lines += [f"    {k:32s} {v:8.1f} µs" for k, v in value.items()]
         else:
             lines.append(f"  {key:34s} {value:8.1f} µs")
+    scaling = result.get("controller_scaling_us")
+    if scaling:
+        lines.append("controller_scaling_us (smooth):")
+        for name, row in scaling["robots"].items():
+            lines.append(f"    {name:20s} n = {row['n']:3d}  median {row['median']:8.1f} µs  p99 {row['p99']:8.1f} µs")
+        for name, why in scaling["skipped"].items():
+            lines.append(f"    {name:20s} skipped: {why}")
+        if "k" in scaling:
+            lines.append(f"    cost ∝ n^k, k = {scaling['k']}")
     for key in ("loop_realtime", "loop_realtime_ghost", "headless_speedup", "headless_cpu_steal_percent"):
         if key in result:
             lines.append(f"{key}: {result[key]}")
@@ -222,3 +244,91 @@ def bench_headless(sim_seconds: float = 5.0) -> float:
                                  stream=io.StringIO())
     return metrics["speedup"]
 
+
+
+# ------------------------------------------------------------------------------------ scaling with n
+
+
+@dataclass(frozen=True)
+class ScalingRobot:
+    """A robot of ``controller_scaling_us``: a URDF of example-robot-data (None: the default robot, with
+    its own hierarchy) and the options of ``srwbc-viz init`` (``base``, ``lock``) it is set up with."""
+
+    name: str
+    urdf: str | None
+    base: str = "fixed"
+    lock: tuple[str, ...] = ()
+
+
+#: Robots of growing size, n = 8, 20, 32, 49 (as ``srwbc-viz init`` sets them up: Panda's second finger
+#: and Talos's gripper joints are mimic joints that follow their master; TIAGo on a planar base, hands included).
+SCALING_ROBOTS = (
+    ScalingRobot("panda", "panda_description/urdf/panda.urdf"),
+    ScalingRobot("default", None, base="planar"),  # (its own robot.toml: platform x, y, yaw joints)
+    ScalingRobot("talos", "talos_data/robots/talos_full_v2.urdf"),
+    ScalingRobot("tiago_hands", "tiago_description/robots/tiago.urdf", base="planar"),
+)
+
+
+def example_robot_data_dir() -> Path | None:
+    """The robots folder of a pip-installed example-robot-data (a bench/test dependency), or None."""
+    for p in sys.path:
+        robots = Path(p or ".") / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if robots.is_dir():
+            return robots
+    return None
+
+
+def scaling_controller(robot: ScalingRobot, robots_dir: Path | None = None):
+    """The controller of a :class:`ScalingRobot` with the robot model and hierarchy ``srwbc-viz init``
+    writes for it (:func:`srwbc_viz.init.init_robot`, into a temporary folder; the default robot: its own
+    robot.toml and controller.toml). Returns (controller, q_home)."""
+    if robot.urdf is None:
+        robot_cfg = load_robot()
+        cfg = load_controller(robot=robot_cfg)
+    else:
+        import tempfile
+
+        from srwbc_viz.init import init_robot
+
+        with tempfile.TemporaryDirectory(prefix="srwbc-scaling-") as out:
+            result = init_robot((robots_dir or example_robot_data_dir()) / robot.urdf, out, base=robot.base,
+                                lock=robot.lock)
+            robot_cfg = load_robot(result.robot)
+            cfg = load_controller(result.controller, robot_cfg)
+    model = RobotModel(robot_cfg)
+    return Controller.from_config(model.pin_model, cfg), model.q_home
+
+
+def bench_scaling(steps: int = 2000) -> dict:
+    """``Controller.step`` (smooth) along a moving trajectory for each of SCALING_ROBOTS, and the exponent
+    k of a least-squares fit of log(median) = k log(n) + c, and ``k_default_largest``, the exponent between the
+    default robot and the largest one. Robots whose package is not installed are skipped (and listed under
+    ``skipped``)."""
+    robots_dir = example_robot_data_dir()
+    out: dict = {"robots": {}, "skipped": {}}
+    for robot in SCALING_ROBOTS:
+        if robot.urdf is not None and robots_dir is None:
+            out["skipped"][robot.name] = "example-robot-data is not installed (pip install example-robot-data)"
+            continue
+        ctrl, q_home = scaling_controller(robot, robots_dir)
+        traj = list(moving_trajectory(q_home, steps, ctrl.params.dt))
+        for t, q, dq in traj[:50]:
+            ctrl.step(q, dq, t)
+        ctrl.reset()
+        samples = []
+        for t, q, dq in traj:
+            t0 = time.perf_counter()
+            ctrl.step(q, dq, t)
+            samples.append(time.perf_counter() - t0)
+        out["robots"][robot.name] = {"n": ctrl.n, "levels": len(ctrl.tasks), **stats(samples)}
+    rows = list(out["robots"].values())
+    if len(rows) >= 2:
+        n = np.log([r["n"] for r in rows])
+        t = np.log([r["median"] for r in rows])
+        out["k"] = round(float(np.polyfit(n, t, 1)[0]), 2)
+        small, large = out["robots"].get("default"), max(rows, key=lambda r: r["n"])
+        if small is not None and large["n"] > small["n"]:
+            out["k_default_largest"] = round(float(np.log(large["median"] / small["median"])
+                                                   / np.log(large["n"] / small["n"])), 2)
+    return out

@@ -53,6 +53,9 @@ class Controller:
     Attributes:
         fused: Run a step as one compiled call where possible (default). False runs the kernels one by
             one (the same computation; for comparisons and tests).
+        kernel_tree: Compute M, C, g, the joints' Jacobians and the task frames' placements inside that
+            call (default, where every joint is 1-DOF revolute or prismatic and Python does not need
+            them first); False: Pinocchio's calls (the same values; for comparisons and tests).
     """
 
     def __init__(self, model: pin.Model, tasks: Sequence[Task | TaskSpec], params: ControllerParams | None = None):
@@ -73,15 +76,19 @@ class Controller:
         ws = self.workspace
         h.fill_layout(ws)
         h.fill_layout(self._aux_ws)
+        self.kernel_tree = self.dyn.fill_tree(ws)
+        self._aux.fill_tree(self._aux_ws)
         ws.frames_given[0] = self._aux_ws.frames_given[0] = self.dyn.mimic
         self.offsets = ws.off
         for i, t in enumerate(h.tasks):
             s = h.block(i)
             ws.Kbar[s, s] = t.spec.matrix("stiffness")
             ws.Dbar[s, s] = t.spec.matrix("damping")
+            self._mark_diagonal_gains(i)
         ws.Rwarm[:] = np.eye(h.msum)
         self.schedule = ThresholdSchedule([t.spec for t in h.tasks], self.params, ws.delta, ws.width)
         self.references = References(h.tasks, ws.off, ws)
+        self._report_slices = tuple(ws.slices[name] for name in kernel.REPORTED)
         self._mode = TRANSITION_MODES[self.params.transition]
         self._link_frame = {f.name: link_frame(model, f.name) for f in model.frames}
         self._t_prev: float | None = None
@@ -111,7 +118,9 @@ class Controller:
         kernel.differentiate_jsharp(w, 1.0, self.params.mu_rate_limit, False)
         kernel.control_law(w, dq, False)
         kernel.forward_dynamics(ws.L, aux.C, aux.g, dq, np.zeros(self.n), np.empty(self.n))
-        kernel.step(w, q, dq, self._mode, 1.0, self.params.mu_rate_limit, False, False)
+        kernel.step(w, q, dq, self._mode, 1.0, self.params.mu_rate_limit, False, False, False)
+        if self.kernel_tree:  # (an entry point of its own only in tests; its tree is filled only then)
+            kernel.rigid_body_terms(w, q, dq)
         ws.Rwarm[:] = np.eye(self.msum)
         _KERNELS_LOADED = True
 
@@ -209,6 +218,13 @@ class Controller:
             raise exc.within(f"task {t.name!r}") from None
         for target, matrix in new:
             target[s, s] = matrix
+        self._mark_diagonal_gains(i)
+
+    def _mark_diagonal_gains(self, i: int) -> None:
+        ws, s = self.workspace, self.hierarchy.block(i)
+        K, D = ws.Kbar[s, s], ws.Dbar[s, s]
+        ws.diag_gains[i] = int(np.count_nonzero(K - np.diag(np.diag(K))) == 0
+                               and np.count_nonzero(D - np.diag(np.diag(D))) == 0)
 
     def gains(self, task: str | int) -> tuple[np.ndarray, np.ndarray]:
         """(K̄ᵢ, D̄ᵢ) of a task (copies)."""
@@ -238,6 +254,7 @@ class Controller:
         kinematics of the last :meth:`step` (or of the current one inside it)."""
         out = np.zeros(self.msum)
         h, model, data = self.hierarchy, self.model, self.dyn.data
+        self.dyn.ensure_placements()
         for w in wrenches:
             try:
                 fid = self._link_frame[w.link]
@@ -273,26 +290,31 @@ class Controller:
         dyn, ws, h = self.dyn, self.workspace, self.hierarchy
         self._dq_last = dq
         fused = self.fused and self.params.mu_mode == "numeric"
-        dyn.update(q, dq, jacobians=not fused or bool(h.python_rows))
+        # The dynamics terms in the one compiled call, unless Python needs them before it (a task of its
+        # own kind, a reference still to hold, wrenches to collocate at the task frames).
+        python_rows = h.python_rows
+        tree = fused and self.kernel_tree and not (python_rows or self.references.missing or wrenches)
+        dyn.update(q, dq, jacobians=not fused or bool(python_rows), pinocchio=not tree)
         if self.references.missing:
             self.references.hold_current(dyn, q)
-        self._set_forces(f_ext, tau_ext, wrenches)
+        if f_ext is not None or tau_ext is not None or wrenches is not None or self._forces_set:
+            self._set_forces(f_ext, tau_ext, wrenches)
         self.schedule.update(t)
-        self._python_rows(dyn, ws, with_dot=True, q=q)
+        if python_rows or not fused:
+            self._python_rows(dyn, ws, with_dot=True, q=q)
         if fused:  # the same computation as _step_parts, in one compiled call
+            params = self.params
             dt, history = self._derivative_step(t)
-            kernel.step(ws.struct, q, dq, self._mode, dt, self.params.mu_rate_limit, history,
-                        self.params.null_space_compliance)
+            kernel.step(ws.struct, q, dq, self._mode, dt, params.mu_rate_limit, history,
+                        params.null_space_compliance, tree)
         else:
             self._step_parts(q, dq, t)
         self._t_prev = t
         buf = ws.reported.copy()
-        sl = ws.slices
-        diag = StepDiagnostics(
-            t, self.task_names, self.kinds, self.offsets, self.schedule.enabled.copy(), buf[sl["sig"]],
-            buf[sl["act"]], ws.rank.copy(), buf[sl["delta"]], buf[sl["width"]], buf[sl["xerr"]], buf[sl["xdt"]],
-            buf[sl["F"]], buf[sl["fext"]])
-        return StepResult(buf[sl["tau"]], diag)
+        sig, act, xerr, xdt, F, delta, width, tau, fext = self._report_slices
+        diag = StepDiagnostics(t, h.names, h.kinds, self.offsets, self.schedule.enabled.copy(), buf[sig], buf[act],
+                               ws.rank.copy(), buf[delta], buf[width], buf[xerr], buf[xdt], buf[F], buf[fext])
+        return StepResult(buf[tau], diag)
 
     def _python_rows(self, dyn: RobotDynamics, ws, with_dot: bool, q=None) -> None:
         """Jacobian rows (and, with ``q``, errors) of the levels the kernels do not compute, and the frame
@@ -329,11 +351,11 @@ class Controller:
         """The step kernel by kernel (see kernel.step), with the exact μ in between if asked for."""
         w = self.workspace.struct
         kernel.task_errors(w, q)
-        kernel.decompose(w, self._mode)
+        dt, history = self._derivative_step(t)
+        kernel.decompose(w, self._mode, history)
         if self.params.mu_mode == "exact":
-            self.workspace.Jsh_dot[:] = self.jsharp_derivative_exact(q, dq)
+            self.workspace.Jsh_dotT[:] = self.jsharp_derivative_exact(q, dq).T
         else:
-            dt, history = self._derivative_step(t)
             kernel.differentiate_jsharp(w, dt, self.params.mu_rate_limit, history)
         kernel.control_law(w, dq, self.params.null_space_compliance)
 
@@ -380,7 +402,7 @@ class Controller:
     @property
     def jsharp_derivative(self) -> np.ndarray:
         """The numerical, rate-limited d/dt J̄^# of the last step (n, Σm) (a copy)."""
-        return self.workspace.Jsh_dot.copy()
+        return self.workspace.Jsh_dotT.T.copy()
 
     def adopt_state(self, other: Controller) -> None:
         """Take the step-to-step state of another controller of the same model and hierarchy: its workspace
@@ -400,7 +422,7 @@ class Controller:
         direction of σᵢ,ₖ (in the order of the reported σ; columns beyond the level's rank are not
         meaningful). 1/σᵢ,ₖ² is the mass or inertia the level reflects along it."""
         s = self.hierarchy.block(self.index(task))
-        return self.workspace.Ublk[s, s].copy()
+        return self.workspace.UT[s, s].T.copy()
 
     def task_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """(J, J̇) stacked over levels (Σm, n) at the last step (copies)."""
@@ -420,8 +442,8 @@ class Controller:
 
     @staticmethod
     def _decomposition(ws) -> Decomposition:
-        return Decomposition(ws.off.copy(), ws.J.copy(), ws.M.copy(), ws.L.copy(), ws.Jsh.copy(), ws.Ublk.copy(),
-                             ws.sig.copy(), ws.act.copy(), ws.V.copy(), ws.rank.copy())
+        return Decomposition(ws.off.copy(), ws.J.copy(), ws.M.copy(), ws.L.copy(), ws.JshT.T.copy(), ws.UT.T.copy(),
+                             ws.sig.copy(), ws.act.copy(), ws.VT.T.copy(), ws.rank.copy())
 
     def decompose_at(self, q) -> Decomposition:
         """The decomposition at configuration q with the current thresholds (does not touch the state)."""
@@ -431,7 +453,8 @@ class Controller:
         self._python_rows(aux, ws, with_dot=False)
         ws.delta[:] = self.workspace.delta
         ws.width[:] = self.workspace.width
-        ws.Rwarm[:] = np.eye(self.msum)
+        ws.Rwarm[:] = np.eye(self.msum)  # no warm start from another state
+        ws.warm[:] = 0
         kernel.decompose(ws.struct, self._mode)
         return self._decomposition(ws)
 

@@ -88,7 +88,51 @@ class RobotDynamics:
         self.q = pin.neutral(model)
         self.dq = np.zeros(self.n)
         self.updates = 0
+        self._data_at_q = False
         self._coriolis_fills_jacobians = self._check_coriolis_fills_jacobians()
+        # (not with mimic joints: their placements follow their masters' coordinates, which the kernel's tree
+        # does not model; Pinocchio computes T, g and the frame Jacobians then)
+        self.tree_in_kernel = not self.mimic and all(self._joint_axis(j) is not None for j in range(1, model.njoints))
+
+    def _joint_axis(self, j: int) -> tuple[bool, np.ndarray] | None:
+        """(revolute, unit axis in the joint frame) of a 1-DOF revolute or prismatic joint, else None."""
+        jm = self.model.joints[j]
+        if jm.nq != 1 or jm.nv != 1:
+            return None
+        jd = jm.createData()
+        jm.calc(jd, pin.neutral(self.model))
+        S = np.asarray(jd.S).ravel()  # motion subspace: (linear, angular)
+        lin, ang = S[:3], S[3:]
+        for revolute, axis, other in ((True, ang, lin), (False, lin, ang)):
+            if np.allclose(other, 0.0, atol=1e-15) and abs(np.linalg.norm(axis) - 1.0) < 1e-12:
+                return revolute, axis / np.linalg.norm(axis)
+        return None
+
+    def fill_tree(self, ws) -> bool:
+        r"""The model's tree into a kernel workspace (``j_*``, ``f_*``, ``gravity``), for
+        :func:`kernel.rigid_body_terms`; False (nothing written) unless every joint is 1-DOF
+        revolute or prismatic."""
+        if not self.tree_in_kernel:
+            return False
+        model = self.model
+        for j in range(1, model.njoints):
+            k = j - 1
+            revolute, axis = self._joint_axis(j)
+            ws.j_parent[k] = model.parents[j] - 1
+            ws.j_q[k] = model.joints[j].idx_q
+            ws.j_revolute[k] = int(revolute)
+            ws.j_axis[k] = axis
+            ws.j_place[k] = model.jointPlacements[j].homogeneous
+            ws.j_mass[k] = model.inertias[j].mass
+            ws.j_com[k] = model.inertias[j].lever
+            ws.j_inertia[k] = model.inertias[j].inertia
+            ws.j_armature[k] = model.armature[model.joints[j].idx_v]
+        for f, fid in enumerate(self.frame_ids):
+            frame = model.frames[fid]
+            ws.f_parent[f] = frame.parentJoint - 1
+            ws.f_place[f] = frame.placement.homogeneous
+        ws.gravity[:] = model.gravity.linear
+        return True
 
     def bound_arrays(self) -> dict[str, np.ndarray]:
         """The arrays a controller workspace views (its ``bound`` fields)."""
@@ -108,18 +152,33 @@ class RobotDynamics:
         pin.computeCoriolisMatrix(model, self.data, q, dq)
         return bool(np.array_equal(ref.J, self.data.J) and np.array_equal(ref.dJ, self.data.dJ))
 
-    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True) -> None:
+    def update(self, q: np.ndarray, dq: np.ndarray, jacobians: bool = True, pinocchio: bool = True) -> None:
         """All terms at (q, q̇); with ``jacobians=False`` all but J6 and dJ6 (the caller computes them
-        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does)."""
-        model, data = self.model, self.data
+        from ``Jw`` and ``dJw`` with :func:`kernel.frame_jacobians`, as :func:`kernel.step` does).
+        ``pinocchio=False`` (a model with ``tree_in_kernel``): none of them — the caller's
+        :func:`kernel.rigid_body_terms` writes M, C, g, Jw, dJw and T, one compiled pass instead of
+        Pinocchio's calls; ``data`` is then not updated (see :meth:`ensure_placements`)."""
         self.q, self.dq = q, dq
         self.updates += 1
+        self._data_at_q = pinocchio
+        if not pinocchio:
+            return
+        model, data = self.model, self.data
         pin.computeCoriolisMatrix(model, data, q, dq)  # also: joint placements, data.J, data.dJ
         if not self._coriolis_fills_jacobians:
             pin.computeJointJacobiansTimeVariation(model, data, q, dq)
         self._frames(True, dq, jacobians)
-        self._crba(q)
+        M = pin.crba(model, data, q, *self._crba_args)
+        if not self._full_M:
+            self.M[:] = np.triu(M) + np.triu(M, 1).T
         pin.computeGeneralizedGravity(model, data, q)
+
+    def ensure_placements(self) -> None:
+        """Pinocchio's joint placements (``data.oMi``) at the last update's q, for callers of Pinocchio's
+        frame functions after an update that left them to the kernel."""
+        if not self._data_at_q:
+            pin.forwardKinematics(self.model, self.data, self.q)
+            self._data_at_q = True
 
     def _crba(self, q: np.ndarray) -> None:
         M = pin.crba(self.model, self.data, q, *self._crba_args)
@@ -130,6 +189,7 @@ class RobotDynamics:
         """Only frame poses, Jacobians and their time derivatives at (q, q̇) (no M, C, g)."""
         self.q, self.dq = q, dq
         self.updates += 1
+        self._data_at_q = True
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         self._frames(True, dq)
 
@@ -138,6 +198,7 @@ class RobotDynamics:
         model, data = self.model, self.data
         self.q, self.dq = q, self._zeros
         self.updates += 1
+        self._data_at_q = True
         pin.computeJointJacobians(model, data, q)
         self._frames(False)
         self._crba(q)
@@ -146,6 +207,7 @@ class RobotDynamics:
         """Only joint and task-frame placements at q (forward kinematics; for drawing)."""
         self.q, self.dq = q, self._zeros
         self.updates += 1
+        self._data_at_q = True
         pin.forwardKinematics(self.model, self.data, q)
         for k, fid in enumerate(self.frame_ids):
             self.T[k] = pin.updateFramePlacement(self.model, self.data, fid).homogeneous
