@@ -191,23 +191,29 @@ def format_table(result: dict) -> str:
             lines.append(f"    {name:20s} skipped: {why}")
         if "k" in scaling:
             lines.append(f"    cost ∝ n^k, k = {scaling['k']}")
-    for key in ("loop_realtime", "loop_realtime_ghost", "headless_speedup", "headless_cpu_steal_percent"):
+    for key in ("loop_realtime", "loop_realtime_ghost", "loop_realtime_tiago_hands", "headless_speedup",
+                "headless_cpu_steal_percent"):
         if key in result:
             lines.append(f"{key}: {result[key]}")
     return "\n".join(lines)
 
 
-def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0, ghost: str | None = None) -> dict:
-    """``seconds`` of the realtime loop in its own process (free scenario) with a telemetry consumer
-    attached in this process reading every frame like the GUI does; meanwhile a task is disabled and
-    enabled again and a wrench applied and removed, so the loop also runs its fading paths. ``ghost``: with
-    the ghost robot on in this transition mode (two engines stepped per tick)."""
+def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0, ghost: str | None = None,
+               scenario: str = "free") -> dict:
+    """``seconds`` of the realtime loop in its own process (a scenario, default free play of the default
+    robot) with a telemetry consumer attached in this process reading every frame like the GUI does;
+    meanwhile a task is disabled and enabled again and a wrench applied and removed at its anchor, so the
+    loop also runs its fading paths. ``ghost``: with the ghost robot on in this transition mode (two engines
+    stepped per tick)."""
     from srwbc_viz.sim import commands as C
     from srwbc_viz.sim.process import SimProcess
 
-    script = [(0.15, C.SetEnabled("left_tcp_position", False)), (0.35, C.SetEnabled("left_tcp_position", True)),
-              (0.55, C.ApplyWrench("bench", "right_tcp", (0.0, 0.0, 40.0))), (0.75, C.ClearWrench("bench"))]
-    with SimProcess("free") as sp:
+    with SimProcess(scenario, start_timeout=600.0) as sp:
+        info = sp.info
+        task = next((info.task_names[i] for i in range(len(info.tasks)) if info.anchor_of(i)), info.task_names[0])
+        anchor = info.anchor_of(info.task_names.index(task)) or info.anchors[0]
+        script = [(0.15, C.SetEnabled(task, False)), (0.35, C.SetEnabled(task, True)),
+                  (0.55, C.ApplyWrench("bench", anchor, (0.0, 0.0, 40.0))), (0.75, C.ClearWrench("bench"))]
         time.sleep(2.0)  # warm up
         if ghost is not None:
             ack = sp.request(C.SetGhost(True, ghost))
@@ -228,9 +234,28 @@ def bench_loop(seconds: float = 60.0, consumer_hz: float = 60.0, ghost: str | No
         result = sp.stats()
         result["cpu_steal_percent"] = steal.percent()
     result["consumer_frames_per_s"] = round(frames / seconds, 1)
+    result["scenario"] = scenario
     if ghost is not None:
         result["ghost"] = ghost
     return result
+
+
+def bench_loop_robot(name: str, seconds: float = 30.0) -> dict:
+    """:func:`bench_loop` with free play of one of SCALING_ROBOTS as ``srwbc-viz init`` sets it up (in a
+    temporary folder); {"skipped": why} without example-robot-data."""
+    import tempfile
+
+    from srwbc_viz.init import init_robot
+
+    robot = next(r for r in SCALING_ROBOTS if r.name == name)
+    robots_dir = example_robot_data_dir()
+    if robot.urdf is None:
+        return {**bench_loop(seconds), "robot": name}
+    if robots_dir is None:
+        return {"skipped": "example-robot-data is not installed (pip install example-robot-data)"}
+    with tempfile.TemporaryDirectory(prefix="srwbc-loop-") as out:
+        result = init_robot(robots_dir / robot.urdf, out, base=robot.base, lock=robot.lock)
+        return {**bench_loop(seconds, scenario=str(result.robot)), "robot": name}
 
 
 def bench_headless(sim_seconds: float = 5.0) -> float:

@@ -23,6 +23,8 @@ def _bench(args: argparse.Namespace) -> int:
         result["loop_realtime"] = bench.bench_loop(seconds=args.loop_seconds)
     if args.ghost_seconds > 0:
         result["loop_realtime_ghost"] = bench.bench_loop(seconds=args.ghost_seconds, ghost="hard")
+    if args.tiago_seconds > 0:
+        result["loop_realtime_tiago_hands"] = bench.bench_loop_robot("tiago_hands", seconds=args.tiago_seconds)
     if args.headless_seconds > 0:
         steal = bench.StealMeter()
         result["headless_speedup"] = bench.bench_headless(sim_seconds=args.headless_seconds)
@@ -327,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds of the realtime loop with a telemetry consumer (default 60; 0: skip)")
     b.add_argument("--ghost-seconds", type=float, default=30.0,
                    help="seconds of the same with the ghost robot on, in hard truncation (default 30; 0: skip)")
+    b.add_argument("--tiago-seconds", type=float, default=30.0,
+                   help="seconds of the same with TIAGo and its hands (n = 49, as srwbc-viz init sets it up; "
+                   "needs example-robot-data; default 30; 0: skip)")
     b.add_argument("--headless-seconds", type=float, default=5.0,
                    help="simulated seconds of the headless speed run (default 5; 0: skip)")
     b.set_defaults(func=_bench)
