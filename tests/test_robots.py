@@ -4,6 +4,7 @@ URDFs, through `srwbc-viz init` and then `run`, `check` and the browser."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -156,17 +157,20 @@ def test_the_wheel_works_from_any_folder(tmp_path):
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(REPO_ROOT), "-w",
                             str(wheels)], capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr
+    # the fresh venv sees only the wheel: with PYTHONPATH at a source tree (whose egg-info the wheel build
+    # leaves there) pip would take the package as installed already and install nothing
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     pip = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", *map(str, wheels.glob("*.whl"))],
-                         capture_output=True, text=True, timeout=1200)
+                         capture_output=True, text=True, timeout=1200, env=env)
     assert pip.returncode == 0, pip.stderr[-2000:]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     run = subprocess.run([str(venv / "bin" / "srwbc-viz"), "run", "sim1", "--duration", "1", "--out", "o", "--quiet"],
-                         capture_output=True, text=True, cwd=elsewhere, timeout=1200)
+                         capture_output=True, text=True, cwd=elsewhere, timeout=1200, env=env)
     assert run.returncode == 0, run.stderr[-2000:]
     assert (elsewhere / "o" / "log.npz").is_file()
     where = subprocess.run([str(venv / "bin" / "python"), "-c", "import srwbc_viz.config as c; print(c.STATIC_CONFIG)"],
-                           capture_output=True, text=True, cwd=elsewhere, timeout=300).stdout.strip()
+                           capture_output=True, text=True, cwd=elsewhere, timeout=300, env=env).stdout.strip()
     assert Path(where).is_relative_to(venv), where  # the wheel's own copy, not the repository's
