@@ -257,6 +257,16 @@ def _warm_kernels(scenarios: dict[str, Scenario], stream) -> None:
     stream.write(f"kernels ready in the driver's cache ({time.perf_counter() - t0:.1f} s)\n")
 
 
+def warm_worker(run: dict[str, Any]) -> int:
+    """A Ray task that loads the kernels into its worker process (from the cache the driver filled) on one
+    run's scenario, so that no run pays for it; returns the worker's pid."""
+    from srwbc_viz.sim.engine import Engine
+
+    spec = RunSpec(run["run_id"], run["scenario"], tuple(run["settings"].items()), run["repeat"], run["seed"])
+    Engine(spec.load()).warm_up()
+    return os.getpid()
+
+
 def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], address: str | None = None,
               cpus: int | None = None, metrics_only: bool = False, resume: bool = False,
               stream=None) -> SweepResult:
@@ -303,6 +313,10 @@ def run_sweep(plan: Plan, out: str | Path, *, scenarios: dict[str, Scenario], ad
             in_flight_max = _connect(address, cpus)
             signal.signal(signal.SIGTERM, _raise_interrupt)
             task = ray.remote(num_cpus=1, max_retries=1, scheduling_strategy="SPREAD")(execute_run)
+            # one warm-up per run slot first: the workers start and load the kernels before the clock of
+            # the runs starts (Ray keeps them for the runs)
+            warm = ray.remote(num_cpus=1, max_retries=1, scheduling_strategy="SPREAD")(warm_worker)
+            ray.get([warm.remote(todo[0].to_json()) for _ in range(min(in_flight_max, len(todo)))])
             progress = _Progress(len(plan.runs), resumed, stream)
             t_runs = time.perf_counter()
             queue = list(todo)
