@@ -637,11 +637,13 @@ def test_kill_9_of_the_loop_five_times(app, gui, clean):
         os.kill(pid, signal.SIGKILL)
         last_kill = killed = time.monotonic()
         pattern = re.compile(rf"simulation restarted after SIGKILL .*\(restarts {restarts0 + n}\)")
-        wait_until(lambda p=pattern: any(p.search(t) for t in messages.all_text_contents()),
-                   f"the page showing restart {n}", 10)
+        text = wait_until(lambda p=pattern: next((t for t in messages.all_text_contents() if p.search(t)), None),
+                          f"the page showing restart {n}", 10)
         shown = time.monotonic() - killed
         timings.append(round(shown, 2))
-        assert shown < 2.0, f"restart {n} took {shown:.2f} s to show on the page"
+        # (the message ends "in <s> s": the supervisor's own time from the death to the new process running)
+        assert shown < 2.0, (f"restart {n} took {shown:.2f} s to show on the page ({text!r}; load average "
+                             f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
         assert app.sim.process.pid != pid
         t1 = _status_time(gui)  # moves: the simulation runs on, on the page
         wait_until(lambda t1=t1: _status_time(gui) > t1 + 0.5, "the status line's time advancing")
