@@ -24,7 +24,7 @@ from srwbc_viz.sim.commands import CommandError
 from srwbc_viz.sim.engine import Engine
 from srwbc_viz.sim.scenario import Scenario
 
-__all__ = ["Recorder", "run_many", "run_scenario", "write_json_atomically"]
+__all__ = ["CommandSchedule", "Recorder", "run_many", "run_scenario", "write_json_atomically"]
 
 
 class Recorder:
@@ -88,6 +88,29 @@ class Recorder:
         return out
 
 
+class CommandSchedule:
+    """(step, command) pairs, as a session's log holds them, applied before their control step.
+
+    ``refused`` names those the engine refused (a rerun of a live session refuses none unless its files
+    changed); ``given`` counts those applied or refused so far."""
+
+    def __init__(self, commands):
+        self.pending = sorted(commands, key=lambda c: c[0])
+        self.given = 0
+        self.refused: list[str] = []
+
+    def apply_due(self, engine: Engine, step: int) -> None:
+        """Apply every command due before control step ``step``."""
+        pending = self.pending
+        while self.given < len(pending) and pending[self.given][0] <= step:
+            cmd = pending[self.given][1]
+            try:
+                engine.apply(cmd)
+            except CommandError as exc:
+                self.refused.append(f"step {step}: {type(cmd).__name__} refused: {exc}")
+            self.given += 1
+
+
 def _progress(fraction: float, wall: float, stream) -> None:
     width = 40
     filled = round(width * fraction)
@@ -115,20 +138,13 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
         steps = round(duration / engine.dt)
     else:
         duration = steps * engine.dt
-    pending = sorted(commands or [], key=lambda c: c[0])
-    given = 0
+    schedule = CommandSchedule(commands or [])
     recorder = Recorder(engine, steps)
     ctrl_us = np.zeros(steps)
     wall0 = time.perf_counter()
     last_report = 0.0
-    metrics_notes: list[str] = []
     for k in range(steps):
-        while given < len(pending) and pending[given][0] <= k:
-            try:
-                engine.apply(pending[given][1])
-            except CommandError as exc:
-                metrics_notes.append(f"step {k}: {type(pending[given][1]).__name__} refused: {exc}")
-            given += 1
+        schedule.apply_due(engine, k)
         if engine.diverged:
             break
         engine.step()
@@ -159,8 +175,8 @@ def run_scenario(scenario: Scenario, out_dir: str | Path | None = None, duration
         "max_tau_rate_upper_body": round(float(log["tau_rate"][1:].max()), 3) if done > 1 else 0.0,
     }
     if commands is not None:
-        metrics["commands_applied"] = given - len(metrics_notes)
-        metrics["commands_refused"] = metrics_notes
+        metrics["commands_applied"] = schedule.given - len(schedule.refused)
+        metrics["commands_refused"] = schedule.refused
     if out_dir is not None:
         from srwbc_viz import analysis
 

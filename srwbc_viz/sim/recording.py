@@ -163,19 +163,13 @@ def rerun(recording: Recording, steps: int | None = None, on_step=None):
     step, ``steps`` control steps (default: all the session made). ``on_step(engine)`` runs after each step.
     Returns the engine (stopped early if it diverged)."""
     from srwbc_viz.sim.engine import Engine
+    from srwbc_viz.sim.headless import CommandSchedule
     from srwbc_viz.sim.scenario import load_scenario
 
     engine = Engine(load_scenario(recording.scenario), sensing=recording.sensing)
-    pending = sorted(recording.commands, key=lambda c: c[0])
-    k = 0
-    total = recording.steps if steps is None else steps
-    for step in range(total):
-        while k < len(pending) and pending[k][0] <= step:
-            try:
-                engine.apply(pending[k][1])
-            except C.CommandError:
-                pass  # (the live engine took it; it can only fail here if the files changed)
-            k += 1
+    schedule = CommandSchedule(recording.commands)
+    for step in range(recording.steps if steps is None else steps):
+        schedule.apply_due(engine, step)
         if engine.diverged:
             break
         engine.step()
@@ -188,7 +182,7 @@ def export(recording: Recording, out: str | Path, figures: bool = True, progress
     """Rerun a recording headless and write ``log.npz`` and ``metrics.json`` (and the figures) into ``out``,
     as ``srwbc-viz run`` does for a scenario, so that :mod:`srwbc_viz.analysis` reads a live run like any
     other. Returns (log, metrics). SrwbcError if the scenario or robot file changed since."""
-    from srwbc_viz.sim.headless import run_scenario
+    from srwbc_viz.sim.headless import run_scenario, write_json_atomically
     from srwbc_viz.sim.scenario import load_scenario
 
     changed = recording.changed_files()
@@ -196,11 +190,9 @@ def export(recording: Recording, out: str | Path, figures: bool = True, progress
         raise SrwbcError(f"changed since the recording: {', '.join(changed)} (a rerun would differ)")
     log, metrics = run_scenario(load_scenario(recording.scenario), out, sensing=recording.sensing,
                                 progress=progress, figures=figures, steps=recording.steps,
-                                commands=recording.commands)
+                                commands=recording.commands, save_metrics=False)
     metrics["recording"] = {"scenario": recording.scenario, "steps": recording.steps,
                             "commands": len(recording.commands), "frames": 0 if recording.frames is None
                             else len(recording.frames)}
-    from srwbc_viz.sim.headless import write_json_atomically
-
     write_json_atomically(Path(out) / "metrics.json", metrics)
     return log, metrics

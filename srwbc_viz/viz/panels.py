@@ -85,7 +85,7 @@ class EditGuard:
                 self._edited.pop(id(handle), None)
                 self.reject(problem, event.client)
                 return
-            self._edited[id(handle)] = time.monotonic()
+            self.mark_edited(handle)
             try:
                 cmd = make_command(handle.value)
             except C.CommandError as exc:
@@ -95,6 +95,11 @@ class EditGuard:
             self.send(cmd, event.client)
 
         self.listen(handle.on_update, callback, "widget")
+
+    def mark_edited(self, handle) -> None:
+        """A person just changed ``handle`` (a widget whose callback acts locally, not by a command): do not
+        overwrite it with :meth:`sync` for EDIT_HOLD seconds."""
+        self._edited[id(handle)] = time.monotonic()
 
     def sync(self, handle, value) -> None:
         """Show the engine's value, unless a person edited the widget in the last EDIT_HOLD seconds."""

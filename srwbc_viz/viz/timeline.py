@@ -237,7 +237,7 @@ class TimelinePanel:
 
         def on_time(event) -> None:
             if event.client is not None:
-                guard._edited[id(self.time)] = time.monotonic()
+                guard.mark_edited(self.time)
                 source.seek(self.time.value)
 
         guard.listen(buttons.on_click, on_button, "replay buttons")
