@@ -630,26 +630,44 @@ def test_typed_nan_1e300_and_minus_inf_change_nothing_and_the_page_says_why(app,
     wait_for(app, lambda f: active_wrench(f, "sliders:right_tcp") is None, "the typed wrench cleared")
 
 
+RESTART_STAMPS = r"""() => {
+    window.__restartShown = {};
+    new MutationObserver(() => {
+        for (const p of document.querySelectorAll("p")) {
+            const m = p.textContent.match(/simulation restarted after SIGKILL .*\(restarts (\d+)\)/);
+            if (m && !(m[1] in window.__restartShown)) window.__restartShown[m[1]] = Date.now();
+        }
+    }).observe(document, {subtree: true, childList: true, characterData: true});
+}"""  # (the page's clock is the machine's: Date.now() and time.time() compare)
+
+
 def test_kill_9_of_the_loop_five_times(app, gui, clean):
     """The loop process is killed (kill -9) five times during a run. Each time the page shows the restart
     within 2 s ("simulation restarted after SIGKILL … (restarts n)"), and then the simulation moves on the
     page, a push from the Push tab lifts the right TCP and a click on a task's checkbox disables and enables
-    it in the engine. The kills are 16 s apart or more (three deaths within 30 s would leave it stopped)."""
+    it in the engine. The kills are 16 s apart or more (three deaths within 30 s would leave it stopped).
+
+    The time to the message is taken on the page (a MutationObserver stamps when its text first appears):
+    Playwright's own reads of the page wait behind a busy renderer (SwiftShader) and were seen to arrive
+    1.6 s after the text was there."""
     k = app.sim.info.anchors.index("right_tcp")
     i = app.sim.info.task_names.index(TASK)
     messages = gui.page.locator("p").filter(has_text="simulation restarted after")
     restarts0, last_kill, timings = app.sim.restarts, 0.0, []
+    gui.page.evaluate(RESTART_STAMPS)
     for n in range(1, 6):
         wait_until(lambda: app.sim.standby is not None and app.sim.standby.standing_by, "a standby ready", 180)
         time.sleep(max(0.0, last_kill + 16.0 - time.monotonic()))
         gui.tab("Simulation")
         pid = app.sim.process.pid
         os.kill(pid, signal.SIGKILL)
-        last_kill = killed = time.monotonic()
+        last_kill, killed = time.monotonic(), time.time()
         pattern = re.compile(rf"simulation restarted after SIGKILL .*\(restarts {restarts0 + n}\)")
         text = wait_until(lambda p=pattern: next((t for t in messages.all_text_contents() if p.search(t)), None),
                           f"the page showing restart {n}", 10)
-        shown = time.monotonic() - killed
+        stamp = gui.page.evaluate(f"window.__restartShown[{restarts0 + n}]")
+        assert stamp is not None, f"the page's observer missed restart {n}"
+        shown = stamp / 1000.0 - killed
         timings.append(round(shown, 2))
         # (the message ends "in <s> s": the supervisor's own time from the death to the new process running)
         assert shown < 2.0, (f"restart {n} took {shown:.2f} s to show on the page ({text!r}; load average "
