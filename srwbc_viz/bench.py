@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from srwbc_viz.config import load_controller, load_robot
 from srwbc_viz.control import TRANSITION_MODES, Controller, kernel
@@ -20,6 +21,11 @@ from srwbc_viz.model import RobotModel
 
 __all__ = ["SCALING_ROBOTS", "ScalingRobot", "StealMeter", "bench_controller", "bench_headless", "bench_loop",
            "bench_scaling", "example_robot_data_dir", "moving_trajectory", "scaling_controller", "stats"]
+
+
+#: Passes over the trajectory per transition mode: the step's own tail is the p99 of each step's fastest
+#: pass (an interruption of the host rarely hits the same step twice).
+PASSES = 3
 
 
 def stats(samples_s: list[float] | np.ndarray) -> dict[str, float]:
@@ -90,6 +96,38 @@ def machine_speed(robot: RobotModel) -> dict:
             "pinocchio_crba_us": stats(_time(lambda: pin.crba(robot.pin_model, data, robot.q_home), 2000))["median"]}
 
 
+@njit(cache=False)
+def _fixed_work(count: int) -> float:
+    """Arithmetic only, on registers: the same work every call (no memory, no branches that vary)."""
+    acc = 0.0
+    for i in range(count):
+        acc += (i * 1.0000001) ** 0.5
+    return acc
+
+
+def host_tail(duration_s: float, samples: int = 3000) -> dict:
+    """What this host does to the p99 of any computation of ``duration_s``: a fixed arithmetic loop sized
+    to take as long, timed ``samples`` times like the controller's steps.
+
+    On a VM the CPU is taken away now and then whatever runs (the 250 Hz timer tick, other interrupts,
+    the hypervisor): on the 2-core machine of the README ~450–550 times a second for ~30 µs each. A
+    35 µs computation is then hit in ~1.7 % of its calls, so its p99 is about its median + 30 µs (2× its
+    median) whatever it computes. ``p99_ratio`` is that floor for the controller's median; an
+    interruption is a call more than 10 µs above the median.
+    """
+    _fixed_work(10)
+    count = 1000
+    for _ in range(3):  # size the loop to the duration
+        once = float(np.median(_time(lambda c=count: _fixed_work(c), 200)))
+        count = max(1, int(count * duration_s / max(once, 1e-9)))
+    times = np.asarray(_time(lambda: _fixed_work(count), samples))
+    median = float(np.median(times))
+    hit = times > median + 10e-6
+    return {"work_us": round(median * 1e6, 2), "p99_ratio": round(float(np.percentile(times, 99)) / median, 2),
+            "interruptions_per_s": round(float(hit.sum() / times.sum()), 0),
+            "interruption_us": round(float(np.median(times[hit] - median)) * 1e6, 1) if hit.any() else 0.0}
+
+
 def bench_controller(steps: int = 3000) -> dict:
     """Time whole ``Controller.step`` calls of the default robot and hierarchy along a moving
     trajectory, plus the parts: Pinocchio terms, per-level decomposition, μ, B, control law."""
@@ -105,18 +143,23 @@ def bench_controller(steps: int = 3000) -> dict:
     result: dict = {"n": robot.n, "levels": len(ctrl.tasks), "steps": steps, "machine": machine_speed(robot)}
     for mode in ("smooth", "hard", "dls"):
         ctrl.set_transition(mode)
-        ctrl.reset()
-        samples, fractional = [], 0
-        for t, q, dq in traj:
-            t0 = time.perf_counter()
-            _tau, diag = ctrl.step(q, dq, t)
-            samples.append(time.perf_counter() - t0)
-            a = diag.activation
-            fractional += bool(np.any((a > 0) & (a < 1)))
+        samples = np.empty((PASSES, len(traj)))
+        fractional = 0
+        for k in range(PASSES):  # (the same steps each pass: reset() starts the controller afresh)
+            ctrl.reset()
+            for j, (t, q, dq) in enumerate(traj):
+                t0 = time.perf_counter()
+                _tau, diag = ctrl.step(q, dq, t)
+                samples[k, j] = time.perf_counter() - t0
+                if k == 0:
+                    a = diag.activation
+                    fractional += bool(np.any((a > 0) & (a < 1)))
         key = "controller_step_us" if mode == "smooth" else f"controller_step_us_{mode}"
-        result[key] = stats(samples)
+        result[key] = stats(samples[0])  # the first pass, as the targets were set on
         result[key]["steps_with_fading_direction"] = fractional
+        result[key][f"p99_min_of_{PASSES}"] = round(float(np.percentile(samples.min(axis=0), 99)) * 1e6, 2)
     ctrl.set_transition(cfg.params.transition)
+    result["machine"]["host_tail"] = host_tail(result["controller_step_us"]["median"] * 1e-6, len(traj))
 
     # Parts, on the same trajectory: the kernels on the controller's workspace, one by one.
     dyn, ws = ctrl.dyn, ctrl.workspace
@@ -172,7 +215,12 @@ def format_table(result: dict) -> str:
     for key in [k for k in result if k.startswith("controller_step_us")]:
         s = result[key]
         lines.append(f"{key:28s} median {s['median']:8.1f} µs   p99 {s['p99']:8.1f} µs"
-                     f"   ({s['steps_with_fading_direction']} steps with a fading direction)")
+                     f"   (p99 of each step's fastest of {PASSES} passes {s[f'p99_min_of_{PASSES}']:.1f} µs;"
+                     f" {s['steps_with_fading_direction']} steps with a fading direction)")
+    tail = result["machine"].get("host_tail")
+    if tail:
+        lines.append(f"host's own tail: a fixed {tail['work_us']:.1f} µs loop has p99 {tail['p99_ratio']:.2f} × its "
+                     f"median ({tail['interruptions_per_s']:.0f} interruptions/s of {tail['interruption_us']:.0f} µs)")
     lines.append(f"{'dynamics_us':28s} median {result['dynamics_us']['median']:8.1f} µs")
     if "dynamics_in_kernel_us" in result:
         lines.append(f"{'dynamics_in_kernel_us':28s} median {result['dynamics_in_kernel_us']['median']:8.1f} µs")

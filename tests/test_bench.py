@@ -44,3 +44,18 @@ def test_bench_scaling_fits_an_exponent():
     assert ns == sorted(ns) and len(ns) == len(bench.SCALING_ROBOTS)
     assert ns[-1] >= 45  # TIAGo with its hands
     assert np.isfinite(out["k"]) and np.isfinite(out["k_default_largest"])
+
+
+def test_host_tail_sizes_its_loop_to_the_duration():
+    out = bench.host_tail(40e-6, samples=500)
+    assert 25.0 < out["work_us"] < 60.0, out  # (sized by a median, on a noisy machine)
+    assert out["p99_ratio"] >= 1.0 and out["interruptions_per_s"] >= 0 and out["interruption_us"] >= 0, out
+
+
+def test_bench_controller_reports_each_steps_fastest_pass():
+    out = bench.bench_controller(steps=200)
+    key = f"p99_min_of_{bench.PASSES}"
+    for mode in ("controller_step_us", "controller_step_us_hard", "controller_step_us_dls"):
+        # each step's fastest pass is no slower than its first pass, so neither is their p99
+        assert 0 < out[mode][key] <= out[mode]["p99"], (mode, out[mode])
+    assert out["machine"]["host_tail"]["work_us"] > 0
