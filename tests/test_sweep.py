@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import secrets
 import shutil
 import signal
@@ -23,6 +24,7 @@ import pytest
 from srwbc_viz import analysis
 from srwbc_viz.cli import main
 from srwbc_viz.config import REPO_ROOT
+from srwbc_viz.errors import SrwbcError
 from srwbc_viz.sweep import execute, report
 from srwbc_viz.sweep.plan import make_plan, parse_grid, validate
 
@@ -127,6 +129,55 @@ def test_without_ray_the_sweep_says_how_to_install_it(monkeypatch, tmp_path, cap
     code = main(["sweep", "sim1", "--out", str(tmp_path / "study")])
     err = capsys.readouterr().err
     assert code == 2 and err.strip() == f"srwbc-viz: {execute.INSTALL_HINT}"
+
+
+SERVER_TRACEBACK = ("Initialization failure from server:\nTraceback (most recent call last):\n  File \"proxier.py\", "
+                    "line 750, in Datapath\nRuntimeError: Starting Ray client server failed. See "
+                    "ray_client_server_23001.err for detailed logs.\n")
+
+
+class FakeRay:
+    """``ray.init`` failing the first ``failures`` calls with ``error``, then joining a 4-CPU cluster."""
+
+    def __init__(self, failures: int, error: Exception):
+        self.failures, self.error, self.calls, self.shutdowns = failures, error, 0, 0
+
+    def init(self, **_kwargs):
+        self.calls += 1
+        if self.calls <= self.failures:
+            raise self.error
+
+    def shutdown(self):
+        self.shutdowns += 1
+
+    def cluster_resources(self):
+        return {"CPU": 4.0}
+
+
+def test_a_ray_client_session_that_fails_to_start_is_tried_again(monkeypatch):
+    """A Ray Client server on a busy head can fail to start a session's process in time ("Initialization
+    failure from server"): the sweep tries again (CLIENT_ATTEMPTS in all), and if every try fails it says
+    the server's own reason, the last line of its traceback. A head address (host:port) is tried once."""
+    monkeypatch.setattr(execute, "CLIENT_RETRY_S", 0.0)
+    fake = FakeRay(execute.CLIENT_ATTEMPTS - 1, ConnectionAbortedError(SERVER_TRACEBACK))
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    assert execute._connect("ray://127.0.0.1:10001", None) == 4
+    assert fake.calls == execute.CLIENT_ATTEMPTS and fake.shutdowns == execute.CLIENT_ATTEMPTS - 1
+
+    fake = FakeRay(execute.CLIENT_ATTEMPTS, ConnectionAbortedError(SERVER_TRACEBACK))
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    with pytest.raises(SrwbcError) as caught:
+        execute._connect("ray://127.0.0.1:10001", 2)
+    assert fake.calls == execute.CLIENT_ATTEMPTS
+    assert str(caught.value) == ("sweep: cannot join the Ray cluster at ray://127.0.0.1:10001: Initialization "
+                                 "failure from server: … RuntimeError: Starting Ray client server failed. See "
+                                 "ray_client_server_23001.err for detailed logs.")
+
+    fake = FakeRay(1, ConnectionError("could not find any running Ray instance at 10.0.0.9:6379"))
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    with pytest.raises(SrwbcError, match=re.escape("10.0.0.9:6379: could not find any running Ray instance")):
+        execute._connect("10.0.0.9:6379", None)
+    assert fake.calls == 1
 
 
 def test_the_pareto_front_holds_exactly_the_undominated_runs():
@@ -315,6 +366,11 @@ class RayCluster:
             raise
         return self
 
+    def client_server_logs(self, chars: int = 3000) -> str:
+        """The ends of the Ray Client server's logs (the proxy's and each session's), for a failure message."""
+        logs = sorted((self.root / "ray").glob("session_*/logs/ray_client_server*"))
+        return "".join(f"\n--- {log.name}:\n{log.read_text(errors='replace')[-chars:]}" for log in logs)
+
     def __exit__(self, *exc) -> None:
         for node in reversed(self.nodes):
             if node.poll() is None:
@@ -359,7 +415,7 @@ def test_a_sweep_across_a_two_node_cluster_killed_half_way_resumes_without_redoi
                                      "--set", "scenario.duration=0.8", "--address",
                                      f"ray://127.0.0.1:{cluster.client_port}", "--out", str(root / "client")],
                                     capture_output=True, text=True, env=cluster.env, cwd=REPO_ROOT, timeout=600)
-            assert client.returncode == 0, client.stderr[-3000:]
+            assert client.returncode == 0, client.stderr[-3000:] + cluster.client_server_logs()
         table = pd.read_parquet(out / "results.parquet")
         assert len(table) == 12 and set(table["status"]) == {"ok"}
         assert table["node_id"].nunique() == 2

@@ -67,6 +67,8 @@ METRIC_COLUMNS = ("max_tau_rate", "p99_tau_rate", "singular_time_s", "max_tcp_po
 OBJECT_STORE_BYTES = 128 * 2**20  # a local instance's object store: a run returns a few kB
 PROGRESS_INTERVAL = 0.5  # [s] between redraws of the progress bar
 START_ATTEMPTS = 2  # tries to start a local Ray instance
+CLIENT_ATTEMPTS = 3  # tries to open a Ray Client session (ray://), CLIENT_RETRY_S apart
+CLIENT_RETRY_S = 2.0
 
 
 def require_ray() -> None:
@@ -221,13 +223,24 @@ def _local_token() -> None:
         os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
 
 
+def _reason(exc: BaseException) -> str:
+    """An exception's message on one line: its first line, and its last when Ray appends a traceback (a
+    Ray Client server's "Initialization failure from server:" is followed by the server's traceback)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    if not lines:
+        return type(exc).__name__
+    return lines[0] if len(lines) == 1 else f"{lines[0]} … {lines[-1]}"
+
+
 def _connect(address: str | None, cpus: int | None) -> int:
     """Start a local Ray instance (``address`` None; ``cpus`` of this machine's CPUs, default all) or join
     a cluster (``ray://host:port``, ``host:port`` of its head, or ``auto``). Returns how many runs to
     keep in flight: ``cpus``, else the cluster's CPUs."""
     import ray
 
-    for attempt in range(1, START_ATTEMPTS + 1):
+    client = address is not None and address.startswith("ray://")
+    attempts = START_ATTEMPTS if address is None else CLIENT_ATTEMPTS if client else 1
+    for attempt in range(1, attempts + 1):
         try:
             if address is None:
                 _local_token()
@@ -238,11 +251,14 @@ def _connect(address: str | None, cpus: int | None) -> int:
             break
         except Exception as exc:  # Ray raises plain Exception too (a raylet not registered within 30 s)
             ray.shutdown()
-            if address is None and attempt < START_ATTEMPTS:
-                continue  # an overloaded host can miss Ray's fixed start-up timeout once
+            # An overloaded host can miss Ray's fixed start-up timeout once; a Ray Client server whose
+            # session process did not start in time answers "Initialization failure from server"
+            if attempt < attempts and (address is None or isinstance(exc, ConnectionAbortedError)):
+                if client:
+                    time.sleep(CLIENT_RETRY_S)
+                continue
             where = "start a local Ray instance" if address is None else f"join the Ray cluster at {address}"
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise SrwbcError(f"sweep: cannot {where}: {first}") from None
+            raise SrwbcError(f"sweep: cannot {where}: {_reason(exc)}") from None
     available = int(ray.cluster_resources().get("CPU", 1))
     return max(1, min(cpus, available) if cpus else available)
 
