@@ -284,6 +284,11 @@ class Engine:
     #: What a diverged engine still accepts (anything else waits for a reset).
     AFTER_DIVERGENCE = (C.Reset, C.RestoreState, C.ClearWrench)
 
+    def refuse_if_diverged(self) -> None:
+        """CommandError if the simulation diverged: only a reset or a restored state brings it back."""
+        if self.diverged:
+            raise C.CommandError(f"the simulation diverged ({self.diverged}); reset it first")
+
     def apply(self, cmd: C.Command) -> None:
         """Validate and apply a command; raises CommandError (and changes nothing) when invalid.
 
@@ -297,8 +302,8 @@ class Engine:
             raise C.CommandError(f"not a command: {cmd!r}")
         try:
             cmd.validate()
-            if self.diverged and not isinstance(cmd, self.AFTER_DIVERGENCE):
-                raise C.CommandError(f"the simulation diverged ({self.diverged}); reset it first")
+            if not isinstance(cmd, self.AFTER_DIVERGENCE):
+                self.refuse_if_diverged()
             self._apply(cmd)
         except C.CommandError:
             raise

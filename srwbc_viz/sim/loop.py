@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from srwbc_viz.sim.engine import Engine
 
 __all__ = ["MAX_SYNC_MISALIGN", "Loop", "Runner", "SessionLog", "Stats", "TelemetryReady", "make_engine",
-           "raise_priority", "session_info",
+           "parent_alive", "raise_priority", "session_info",
            "warm_up_outside_fifo"]
 
 MAX_SYNC_MISALIGN = 0.05   # [s] behind wall time by more than this: re-sync and count a lag event
@@ -145,8 +145,7 @@ class Runner:
     # ---- the ghost
     def _ghost_on(self, transition: str) -> None:
         engine = self.engine
-        if engine.diverged:
-            raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+        engine.refuse_if_diverged()
         ghost = self.ghost
         if ghost is None or ghost.scenario is not engine.scenario:
             from srwbc_viz.sim.engine import Engine
@@ -180,12 +179,10 @@ class Runner:
         elif isinstance(cmd, C.Pause):
             self.paused = True
         elif isinstance(cmd, C.Resume):
-            if engine.diverged:
-                raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+            engine.refuse_if_diverged()
             self.paused = False
         elif isinstance(cmd, C.SingleStep):
-            if engine.diverged:
-                raise C.CommandError(f"the simulation diverged ({engine.diverged}); reset it first")
+            engine.refuse_if_diverged()
             self.paused = True
             self.pending_steps = min(self.pending_steps + int(cmd.count), C.MAX_STEPS)
         elif isinstance(cmd, C.SetSpeed):
@@ -264,6 +261,12 @@ class Runner:
         if self.engine.diverged:
             return STATUS_DIVERGED
         return STATUS_PAUSED if self.paused else STATUS_RUNNING
+
+
+def parent_alive() -> bool:
+    """Whether the process that started this one still runs (True where that cannot be told)."""
+    parent = mp.parent_process()
+    return parent is None or parent.is_alive()
 
 
 def session_info(engine: Engine, name: str, session: str) -> SessionInfo:
@@ -408,11 +411,11 @@ class Loop:
         sim0 = self.engine.t
         next_publish = 0.0       # in simulated time while running
         next_publish_wall = 0.0  # in wall time while paused
-        parent, checked = mp.parent_process(), time.perf_counter()
+        checked = time.perf_counter()
         while not runner.quit:
             if time.perf_counter() - checked > PARENT_CHECK_PERIOD:  # the GUI process was killed: end too
                 checked = time.perf_counter()
-                if parent is not None and not parent.is_alive():
+                if not parent_alive():
                     break
             # commands, never blocking
             while True:

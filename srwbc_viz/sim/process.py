@@ -35,6 +35,7 @@ from srwbc_viz.sim.loop import (
     Stats,
     TelemetryReady,
     make_engine,
+    parent_alive,
     raise_priority,
     warm_up_outside_fifo,
 )
@@ -104,12 +105,6 @@ def set_process_name(name: str) -> None:
         libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
     except (OSError, AttributeError):
         pass
-
-
-def parent_alive() -> bool:
-    """Whether the process that started this one still runs (True where that cannot be told)."""
-    parent = mp.parent_process()
-    return parent is None or parent.is_alive()
 
 
 def _loop_main(scenario: str, sensing: str, speed: float, commands, replies, standby: bool = False) -> None:
