@@ -406,23 +406,29 @@ class ProcessMachine(RuleBasedStateMachine):
 
     sim: SimProcess = None  # set by the test
 
-    def frame(self):
+    def frame(self, after: float = -np.inf):
+        """The newest frame, once there is one published after the wall time ``after``."""
         deadline = time.time() + 5
         while time.time() < deadline:
             frame = self.sim.latest()
-            if frame is not None:
+            if frame is not None and frame["wall"] > after:
                 return frame
             time.sleep(0.01)
-        raise AssertionError("no telemetry")
+        raise AssertionError("no telemetry" if after == -np.inf else "no telemetry published since the last answer")
 
     def settled(self):
-        """The settings of the newest frame, read twice 30 ms apart until equal (no command in flight)."""
+        """The settings of the newest frame, read twice 30 ms apart until equal, from frames published
+        after this call (so after the answer to the last command: the loop applies a command before it
+        answers). Frames come every 10 ms of simulated time, 20 ms of wall time at half speed and later
+        when the loop lags: a frame older than the answer can still show the settings before it."""
+        since = time.time()
         while True:
-            a = {k: self.frame()[k].copy() for k in SETTINGS_FIELDS}
+            a = self.frame(after=since)
+            settings = {k: a[k].copy() for k in SETTINGS_FIELDS}
             time.sleep(0.03)
-            b = {k: self.frame()[k].copy() for k in SETTINGS_FIELDS}
-            if all(np.array_equal(a[k], b[k]) for k in SETTINGS_FIELDS):
-                return b
+            b = self.frame(after=float(a["wall"]))
+            if all(np.array_equal(settings[k], b[k]) for k in SETTINGS_FIELDS):
+                return {k: b[k].copy() for k in SETTINGS_FIELDS}
 
     @initialize()
     def start(self):
