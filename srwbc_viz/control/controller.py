@@ -89,6 +89,7 @@ class Controller:
         self.schedule = ThresholdSchedule([t.spec for t in h.tasks], self.params, ws.delta, ws.width)
         self.references = References(h.tasks, ws.off, ws)
         self._report_slices = tuple(ws.slices[name] for name in kernel.REPORTED)
+        self._tau_slice = ws.slices["tau"]
         self._mode = TRANSITION_MODES[self.params.transition]
         self._link_frame = {f.name: link_frame(model, f.name) for f in model.frames}
         self._t_prev: float | None = None
@@ -311,10 +312,9 @@ class Controller:
             self._step_parts(q, dq, t)
         self._t_prev = t
         buf = ws.reported.copy()
-        sig, act, xerr, xdt, F, delta, width, tau, fext = self._report_slices
-        diag = StepDiagnostics(t, h.names, h.kinds, self.offsets, self.schedule.enabled.copy(), buf[sig], buf[act],
-                               ws.rank.copy(), buf[delta], buf[width], buf[xerr], buf[xdt], buf[F], buf[fext])
-        return StepResult(buf[tau], diag)
+        diag = StepDiagnostics(t, h.names, h.kinds, self.offsets, self.schedule.enabled.copy(), ws.rank.copy(), buf,
+                               self._report_slices)
+        return StepResult(buf[self._tau_slice], diag)
 
     def _python_rows(self, dyn: RobotDynamics, ws, with_dot: bool, q=None) -> None:
         """Jacobian rows (and, with ``q``, errors) of the levels the kernels do not compute, and the frame

@@ -8,10 +8,12 @@ one evaluation, for inspection and for the property tests.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from srwbc_viz.control.kernel.workspace import REPORTED
 
 __all__ = ["Decomposition", "LevelDiagnostics", "StepDiagnostics", "StepResult"]
 
@@ -121,7 +123,12 @@ class LevelDiagnostics:
     error: np.ndarray
 
 
-@dataclass(slots=True)  # not frozen: a frozen dataclass costs ~3 µs to build, once per 1 ms step
+def _reported(name: str, doc: str) -> property:
+    """Field ``name`` of the step's reported buffer: a view of this record's copy (no copy on each access)."""
+    index = REPORTED.index(name)
+    return property(lambda self: self._buf[self._slices[index]], doc=doc)
+
+
 class StepDiagnostics:
     """Everything a GUI, a log or a test reads after a step; arrays are stacked over levels (a fresh
     record each step: read it, don't modify it).
@@ -133,22 +140,31 @@ class StepDiagnostics:
         rank: (r,). threshold, width: (r,) effective δᵢ, hᵢ.
         error, error_dot: (Σm,) x̃ and ẋ − ẋ_des. task_force: (Σm,) what J̄ᵢᵀ multiplies in (21).
         external_force: (Σm,) F^ext_ẋᵢ the step used (collocated wrenches or as given).
+
+    The per-step arrays are views of one copy of the kernel's reported buffer (``reported``, its fields
+    at ``slices``, in the order of ``kernel.REPORTED``), taken when they are read: building the record
+    is then a few attribute stores, not nine slices (~1 µs of a ~35 µs step).
     """
 
-    t: float
-    task_names: tuple[str, ...]
-    kinds: tuple[str, ...]
-    offsets: np.ndarray
-    enabled: np.ndarray
-    sigma: np.ndarray
-    activation: np.ndarray
-    rank: np.ndarray
-    threshold: np.ndarray
-    width: np.ndarray
-    error: np.ndarray
-    error_dot: np.ndarray
-    task_force: np.ndarray = field(repr=False)
-    external_force: np.ndarray = field(repr=False)
+    __slots__ = ("_buf", "_slices", "enabled", "kinds", "offsets", "rank", "t", "task_names")
+
+    def __init__(self, t: float, task_names: tuple[str, ...], kinds: tuple[str, ...], offsets: np.ndarray,
+                 enabled: np.ndarray, rank: np.ndarray, reported: np.ndarray, slices: tuple[slice, ...]):
+        self.t, self.task_names, self.kinds, self.offsets = t, task_names, kinds, offsets
+        self.enabled, self.rank, self._buf, self._slices = enabled, rank, reported, slices
+
+    sigma = _reported("sig", "(Σm,) σᵢ,ₖ of (8), descending per level, 0 beyond the rank.")
+    activation = _reported("act", "(Σm,) aᵢ(σᵢ,ₖ) (17).")
+    error = _reported("xerr", "(Σm,) task error x̃.")
+    error_dot = _reported("xdt", "(Σm,) ẋ − ẋ_des.")
+    task_force = _reported("F", "(Σm,) what J̄ᵢᵀ multiplies in (21).")
+    threshold = _reported("delta", "(r,) effective δᵢ.")
+    width = _reported("width", "(r,) effective hᵢ.")
+    external_force = _reported("fext", "(Σm,) F^ext_ẋᵢ the step used.")
+
+    def __repr__(self) -> str:
+        return (f"StepDiagnostics(t={self.t!r}, task_names={self.task_names!r}, rank={self.rank!r}, "
+                f"sigma={self.sigma!r}, activation={self.activation!r})")
 
     @property
     def reflected_inertia_limit(self) -> np.ndarray:

@@ -66,22 +66,30 @@ def activation(sigma: float, delta: float, width: float, mode: int) -> float:
 
 
 @jit
-def _form_P(VT, act, live, nl, P):
+def _form_P(VT, act, live, nl, P, Vt):
     r"""P = I − Σₜ aₜ vₜ vₜᵀ over the live directions ``live[:nl]`` (rows of VT), the recursion (18b)
-    unrolled. Row by row with full-length updates (twice the products of the triangle and a mirror,
-    but faster: fixed-length contiguous loops)."""
+    unrolled. Each entry is one dot product over the directions, on their transposed rows
+    (Vt[0][k, t] = vₜ[k], Vt[1][k, t] = aₜ vₜ[k]): the upper triangle, mirrored (P is symmetric).
+    For n = 20 and 15 directions 1.2 µs, where rank-one updates of full rows took 1.9."""
     n = P.shape[0]
+    V, Va = Vt[0], Vt[1]
+    for t in range(nl):
+        row = live[t]
+        vt = VT[row]
+        at = act[row]
+        for k in range(n):
+            V[k, t] = vt[k]
+            Va[k, t] = at * vt[k]
     for k in range(n):
-        Pk = P[k]
-        for c in range(n):
-            Pk[c] = 0.0
-        Pk[k] = 1.0
-        for t in range(nl):
-            row = live[t]
-            vt = VT[row]
-            vk = act[row] * vt[k]
-            for c in range(n):
-                Pk[c] -= vk * vt[c]
+        vak = Va[k]
+        for c in range(k, n):
+            vc = V[c]
+            acc = 0.0
+            for t in range(nl):
+                acc += vak[t] * vc[t]
+            x = (1.0 if c == k else 0.0) - acc
+            P[k, c] = x
+            P[c, k] = x
 
 
 @jit
@@ -263,7 +271,7 @@ def decompose(w, mode, extrapolate=False):
                     hist[i] = 0
                 seeded = _warm_basis(VT, VT_hist, hist[i], extrapolate, o, d, live, nl, QT)
             if not seeded:
-                _form_P(VT, act, live, nl, P)
+                _form_P(VT, act, live, nl, P, w.Vt)
             if not seeded and kept == 0:
                 # no direction above is fully active (e.g. dls): Pᵢ₋₁ has full rank but for accidents,
                 # so decompose all mᵢ rows (range_basis would return d = n; a direction it would drop,
@@ -301,21 +309,23 @@ def decompose(w, mode, extrapolate=False):
                 for c in range(d):
                     for k in range(n):
                         S[c, k] = QT[c, k]
-            else:
+            else:  # S[c, k] = Qᵀ[c] · P[:, k] = Qᵀ[c] · P[k] (P symmetric): dot products on rows
                 for c in range(d):
+                    qc = QT[c]
                     for k in range(n):
-                        S[c, k] = 0.0
-                    for l in range(n):
-                        qcl = QT[c, l]
-                        for k in range(n):
-                            S[c, k] += qcl * P[l, k]
-            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ)
+                        pk = P[k]
+                        acc = 0.0
+                        for l in range(n):
+                            acc += qc[l] * pk[l]
+                        S[c, k] = acc
+            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ, zero left of its diagonal)
                 for c in range(d):
                     Sc = S[c]
                     for a in range(m):
-                        row = LinvT[qidx[o + a]]
+                        ja = qidx[o + a]
+                        row = LinvT[ja]
                         acc = 0.0
-                        for k in range(n):
+                        for k in range(ja, n):
                             acc += Sc[k] * row[k]
                         X[c, a] = acc
             else:

@@ -83,6 +83,7 @@ LAYOUT: tuple[Field, ...] = (
     Field("Jh0", "f8", ("m", "n"), "scratch: Ĵ⁰ = J L⁻ᵀ"),
     Field("P", "f8", ("n", "n"), "scratch: Pᵢ₋₁ = L⁻¹ Nᵢ₋₁ L, formed for a level larger than SMALL_LEVEL"),
     Field("sc_nn", "f8", (7, "n", "n"), "scratch matrices (n, n) of the decomposition"),
+    Field("Vt", "f8", (2, "n", "m"), "scratch: the live directions' rows transposed, plain and times aₜ (_form_P)"),
     Field("sc_n", "f8", (8, "n"), "scratch vectors (n,)"),
     Field("sc_m", "f8", (16, "m"), "scratch vectors (Σm,)"),
     Field("live", "i8", ("m",), "scratch: stacked index of each live direction (a > 0) of the levels above"),
