@@ -318,14 +318,13 @@ def decompose(w, mode, extrapolate=False):
                         for l in range(n):
                             acc += qc[l] * pk[l]
                         S[c, k] = acc
-            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ, zero left of its diagonal)
+            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ)
                 for c in range(d):
                     Sc = S[c]
                     for a in range(m):
-                        ja = qidx[o + a]
-                        row = LinvT[ja]
+                        row = LinvT[qidx[o + a]]
                         acc = 0.0
-                        for k in range(ja, n):
+                        for k in range(n):
                             acc += Sc[k] * row[k]
                         X[c, a] = acc
             else:
