@@ -52,6 +52,7 @@ TRANSITION_MODES: tuple[TransitionMode, ...] = (
 
 #: The mode names, in registry order (parameter choices, command-line choices).
 TRANSITIONS: tuple[str, ...] = tuple(m.name for m in TRANSITION_MODES)
+#: The mode a controller uses unless told otherwise: the paper's (17).
 DEFAULT_TRANSITION = TRANSITIONS[0]
 
 _BY_NAME = {m.name: m for m in TRANSITION_MODES}

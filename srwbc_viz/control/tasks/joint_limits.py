@@ -46,8 +46,8 @@ DEFAULT_VELOCITY_BAND_RATIO = 0.2  # velocity band as a fraction of the joint's 
 
 class JointLimitTask(Task):
     r"""Rows that keep joints out of their limits (module docstring). Options: ``joints`` (default: all),
-        ``band_ratio`` (band as a fraction of each range, default 0.1, < 0.5), ``band`` (per-joint widths
-        [rad or m], a table joint → width, overriding the ratio), ``velocity_band_ratio`` (the damping band
+    ``band_ratio`` (band as a fraction of each range, default 0.1, < 0.5), ``band`` (per-joint widths
+    [rad or m], a table joint → width, overriding the ratio), ``velocity_band_ratio`` (the damping band
     [v̄ − β, v̄] of |q̇| with β = ratio·v̄, default 0.2; 0: no velocity limits). Joints without a finite range (or
     velocity limit) never activate through it."""
 
