@@ -59,3 +59,6 @@ napoleon_custom_sections = [("Class attributes", "params_style")]
 html_theme = "furo"
 html_title = "srwbc_viz"
 html_static_path: list[str] = []
+
+# Keys and values are shown as typed in a TOML file: straight quotes, never typographic ones.
+smartquotes = False

@@ -1,5 +1,5 @@
 """Command line: ``srwbc-viz serve | replay | export | run | compare | sweep | sweep-report | init | check | bench |
-soak``."""
+soak | docs``."""
 
 from __future__ import annotations
 
@@ -269,6 +269,15 @@ def _soak(args: argparse.Namespace) -> int:
     from srwbc_viz.perf.soak import main_soak
 
     return main_soak(args)
+
+
+def _docs(args: argparse.Namespace) -> int:
+    from srwbc_viz.docs_site import build, serve
+
+    rc = build(args.out, strict=not args.lenient)
+    if rc == 0:
+        print(f"wrote the documentation site to {args.out}/index.html", file=sys.stderr)
+    return serve(args.out, args.host, args.port) if rc == 0 and args.serve else rc
 
 
 def _parser_serve(sub) -> None:
@@ -544,6 +553,16 @@ def _parser_soak(sub) -> None:
     k.set_defaults(func=_soak)
 
 
+def _parser_docs(sub) -> None:
+    d = sub.add_parser("docs", help="build the documentation site (Sphinx; warnings are errors) and serve it")
+    d.add_argument("--out", default="docs/_build/html", help="output folder (default: docs/_build/html)")
+    d.add_argument("--serve", action="store_true", help="then serve it at http://HOST:PORT until Ctrl-C")
+    d.add_argument("--host", default="127.0.0.1")
+    d.add_argument("--port", type=int, default=8000)
+    d.add_argument("--lenient", action="store_true", help="warnings do not fail the build")
+    d.set_defaults(func=_docs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -558,6 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_check(sub)
     _parser_bench(sub)
     _parser_soak(sub)
+    _parser_docs(sub)
     return parser
 
 

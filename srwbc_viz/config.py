@@ -209,8 +209,8 @@ def _strings(table: Table, key: str) -> list[str]:
 
 
 def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
-    """Load and validate a robot TOML file (see ``static_config/robot.toml`` and the README, "Your own
-    robot", for the keys)."""
+    """Load and validate a robot TOML file (see ``static_config/robot.toml`` and ``docs/own-robot.md`` for the
+    keys)."""
     path = Path(path)
     top = Table(read_toml(path), path, "")
     robot = top.table("robot")

@@ -231,7 +231,7 @@ def test_warm_paths_survive_switches_resets_and_repeated_calls(make_controller, 
         ctrl, q_home = bench.scaling_controller(next(r for r in bench.SCALING_ROBOTS if r.name == "tiago_hands"))
         # (init's hierarchy without its self-collision level: its rows in a step differ from decompose_at's at
         # the same state by ~1e-2 in σ -- they keep the step's pair measurements -- while this test is about the
-        # kernels' warm paths on identical rows; README "Known limitations")
+        # kernels' warm paths on identical rows; docs/limitations.md)
         specs = [t.spec for t in ctrl.tasks if t.kind != "self_collision"]
         ctrl = Controller(ctrl.model, specs, ctrl.params)
     else:

@@ -274,17 +274,19 @@ def test_the_wheel_works_from_any_folder(tmp_path):
     assert Path(where).is_relative_to(venv), where  # the wheel's own copy, not the repository's
 
 
-def test_the_readme_library_example_runs_on_panda():
-    """The README's "controller as a library" block, as written, on Panda's unedited URDF (its placeholders
-    given values): the limit levels from the library's own classes, the self-collision level from the URDF's
-    collision shapes, torque limits on; a step gives finite torques within Panda's efforts."""
+def test_the_docs_library_example_runs_on_panda():
+    """The library block of "The controller in your own loop" (docs/own-loop.md), as written, on Panda's
+    unedited URDF (its placeholders given values): the limit levels from the library's own classes, the
+    self-collision level from the URDF's collision shapes, torque limits on; a step gives finite torques within
+    Panda's efforts."""
     import re
 
     import numpy as np
     import pinocchio
 
-    code = re.search(r"<!-- library-example -->\s*```python\n(.*?)\n```", (REPO_ROOT / "README.md").read_text(), re.S)
-    assert code, "README has no block after <!-- library-example -->"
+    page = REPO_ROOT / "docs" / "own-loop.md"
+    code = re.search(r"<!-- library-example -->\s*```python\n(.*?)\n```", page.read_text(), re.S)
+    assert code, "docs/own-loop.md has no block after <!-- library-example -->"
     source = code.group(1)
     urdf = ROBOTS_DIR / ROBOTS["panda"][0]
     line = 'urdf, package_dirs = "my_robot.urdf", ["."]'
@@ -308,7 +310,7 @@ def test_the_readme_library_example_runs_on_panda():
         "force": np.zeros(3),
         "tau_ext": np.zeros(model.nv),
     }
-    exec(compile(source, "README.md (library example)", "exec"), names)
+    exec(compile(source, "docs/own-loop.md (library example)", "exec"), names)
     tau, diag = names["tau"], names["diag"]
     assert len(diag.torque_scale) == len(names["tasks"])
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= model.effortLimit + 1e-9)

@@ -264,7 +264,9 @@ class ConfigDirective(SphinxDirective):
 def _data_doc(name: str, package) -> tuple[str, str] | None:
     """(defining module, ``#:`` doc) of a data name exported by ``package``."""
     for module_name in sorted(
-        m for m in importlib.import_module("sys").modules if m == package.__name__ or m.startswith(package.__name__ + ".")
+        m
+        for m in importlib.import_module("sys").modules
+        if m == package.__name__ or m.startswith(package.__name__ + ".")
     ):
         try:
             docs = ModuleAnalyzer.for_module(module_name).find_attr_docs()
