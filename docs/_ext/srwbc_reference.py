@@ -22,6 +22,7 @@ import ast
 import dataclasses
 import importlib
 import inspect
+import os
 import re
 from pathlib import Path
 
@@ -93,6 +94,20 @@ def _argument_rows(parser: argparse.ArgumentParser) -> list[list[str]]:
     return rows
 
 
+def _usage(parser: argparse.ArgumentParser) -> list[str]:
+    """The parser's usage line as ``--help`` prints it, wrapped at 100 columns (the page's width)."""
+    saved = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"
+    try:
+        usage = parser.format_usage().strip()
+    finally:
+        if saved is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = saved
+    return [".. code-block:: text", "", *("   " + line for line in usage.splitlines()), ""]
+
+
 class CliDirective(SphinxDirective):
     """Every sub-command of ``srwbc-viz``, from the parser ``srwbc-viz`` itself uses."""
 
@@ -102,11 +117,11 @@ class CliDirective(SphinxDirective):
         parser = cli.build_parser()
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         helps = {choice.dest: choice.help for choice in sub._choices_actions}
-        rst = ["::", "", *("   " + line for line in parser.format_usage().strip().splitlines()), ""]
+        rst = _usage(parser)
         for name, command in sub.choices.items():
             rst += _heading(f"srwbc-viz {name}", "-")
             rst += [_escape(helps.get(name) or command.description or ""), ""]
-            rst += ["::", "", *("   " + line for line in command.format_usage().strip().splitlines()), ""]
+            rst += _usage(command)
             rows = _argument_rows(command)
             if rows:
                 rst += _table(["argument", "meaning"], rows, "30 70")
@@ -154,6 +169,16 @@ def _allowed(parameter) -> str:
     return _escape(parameter.allowed)
 
 
+def _row(key: str, type_name: str, default: str, allowed: str, unit: str, meaning: dict[str, str]) -> list[str]:
+    """A key's row: the key, what it takes (type, default, allowed values, unit), its meaning."""
+    takes = f"{type_name}; default {default}" if default != "required" else f"{type_name}; required"
+    if allowed:
+        takes += f"; allowed: {allowed}"
+    if unit and f"[{unit}]" not in allowed:
+        takes += f"; [{_escape(unit)}]"
+    return [_literal(key), takes, _bars_escaped(meaning.get(key, ""))]  # (a docstring's RST, as autodoc reads it)
+
+
 class ConfigDirective(SphinxDirective):
     """The controller file's keys, from the schema that validates them."""
 
@@ -164,7 +189,7 @@ class ConfigDirective(SphinxDirective):
             self.env.note_dependency(module.__file__)
         type_names = {float: "number", bool: "boolean", str: "string"}
 
-        rst = _heading("[controller]", "-")
+        rst = [".. currentmodule:: srwbc_viz.control", "", *_heading("[controller]", "-")]
         rst += [
             "Controller-wide parameters (``ControllerParams``); ``activation_width_ratio`` may also stand here, "
             "as the default of every task.",
@@ -178,65 +203,29 @@ class ConfigDirective(SphinxDirective):
                 LOG.warning("controller parameter %r has no field in ControllerParams", key)
                 continue
             rows.append(
-                [
-                    _literal(key),
-                    type_names.get(p.type, p.type.__name__),
-                    _default(fields[key]),
-                    _allowed(p),
-                    _escape(p.unit),
-                    _escape(meaning.get(key, "")),
-                ]
+                _row(key, type_names.get(p.type, p.type.__name__), _default(fields[key]), _allowed(p), p.unit, meaning)
             )
             if key not in meaning:
                 LOG.warning("controller parameter %r has no meaning in ControllerParams' docstring", key)
-        rst += _table(["key", "type", "default", "allowed", "unit", "meaning"], rows, "14 7 9 20 6 44")
+        rst += _table(["key", "type, default, allowed", "meaning"], rows, "22 30 48")
 
         rst += _heading("[[task]]", "-")
         rst += ["One table per level, highest priority first (``TaskSpec``).", ""]
         meaning = _attribute_docs(tasks.TaskSpec)
         fields = {f.name: f for f in dataclasses.fields(tasks.TaskSpec)}
+        kinds = ", ".join(_literal(f'"{k}"') for k in tasks.task_kinds())
         rows = [
-            [_literal("name"), "string", "required", "unique", "", _escape(meaning.get("name", ""))],
-            [
-                _literal("kind"),
-                "string",
-                "required",
-                ", ".join(_literal(f'"{k}"') for k in tasks.task_kinds()),
-                "",
-                _escape(meaning.get("kind", "")),
-            ],
-            [
-                _literal("stiffness"),
-                "number or array",
-                "required",
-                "≥ 0 per entry",
-                "N/m, Nm/rad",
-                _escape(meaning.get("stiffness", "")),
-            ],
-            [
-                _literal("damping"),
-                "number or array",
-                "required",
-                "≥ 0 per entry",
-                "Ns/m, Nms/rad",
-                _escape(meaning.get("damping", "")),
-            ],
+            _row("name", "string", "required", "unique", "", meaning),
+            _row("kind", "string", "required", kinds, "", meaning),
         ]
         for key, p in params.TASK_PARAMETERS.items():
-            if key in ("stiffness", "damping"):
-                rows[2 if key == "stiffness" else 3][3] = _allowed(p)
+            if key in ("stiffness", "damping"):  # m numbers or an m×m matrix, each entry checked by the schema
+                rows.append(_row(key, "number or array", "required", _allowed(p) + " per entry", "", meaning))
                 continue
             rows.append(
-                [
-                    _literal(key),
-                    type_names.get(p.type, p.type.__name__),
-                    _default(fields[key]),
-                    _allowed(p),
-                    _escape(p.unit),
-                    _escape(meaning.get(key, "")),
-                ]
+                _row(key, type_names.get(p.type, p.type.__name__), _default(fields[key]), _allowed(p), p.unit, meaning)
             )
-        rst += _table(["key", "type", "default", "allowed", "unit", "meaning"], rows, "14 7 9 20 6 44")
+        rst += _table(["key", "type, default, allowed", "meaning"], rows, "22 30 48")
 
         rst += _heading("Task kinds and their own keys", "-")
         rst += ["Each kind is one class in ``srwbc_viz/control/tasks/``; its keys stand in its ``[[task]]`` table.", ""]
@@ -366,12 +355,16 @@ class ExamplesDirective(SphinxDirective):
         return out
 
 
+def _bars_escaped(line: str) -> str:
+    """A ``|`` in a docstring is an absolute value or a norm (``|τ|``), never an RST substitution: escaped,
+    outside inline literals."""
+    parts = line.split("``")
+    return "``".join(p if k % 2 else p.replace("|", "\\|") for k, p in enumerate(parts))
+
+
 def _bars_are_math(app, what, name, obj, options, lines):
-    """A ``|`` in a docstring is an absolute value or a norm (``|τ|``, ``‖dτ/dt‖``), never an RST substitution:
-    escaped, outside inline literals."""
-    for i, line in enumerate(lines):
-        parts = line.split("``")
-        lines[i] = "``".join(p if k % 2 else p.replace("|", "\\|") for k, p in enumerate(parts))
+    """Every docstring's bars as :func:`_bars_escaped` reads them."""
+    lines[:] = [_bars_escaped(line) for line in lines]
 
 
 def setup(app):
