@@ -110,9 +110,18 @@ def _replay(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from srwbc_viz.sim.recording import Recording, export
 
+    if args.out is None and args.rerun is None:
+        raise SrwbcError("export: give --out DIR (log.npz, metrics.json), --rerun OUT.rrd, or both")
     recording = Recording.load(args.file)
     for note in recording.notes:
         print(f"srwbc-viz: {note}", file=sys.stderr)
+    if args.rerun is not None:
+        from srwbc_viz.analysis.rerun_export import export_recording
+
+        path = export_recording(recording, args.rerun)
+        print(f"wrote {path} ({len(recording.frames)} frames; open it with: rerun {path})", file=sys.stderr)
+    if args.out is None:
+        return 0
     _log, metrics = export(recording, args.out, figures=not args.no_figures, progress=not args.quiet)
     print(json.dumps(metrics, indent=2))
     print(
@@ -131,11 +140,24 @@ def _run(args: argparse.Namespace) -> int:
     _check_before_start(scenario)
     if args.duration is not None and not args.duration > 0:
         raise SrwbcError(f"--duration must be > 0 s, got {args.duration}")
+    frames = None
+    if args.rerun is not None:
+        from srwbc_viz.analysis.rerun_export import FrameRecorder, require_rerun
+
+        require_rerun()  # before the run: a missing rerun-sdk is said at once
+        frames = FrameRecorder()
     _log, metrics = run_scenario(
-        scenario, args.out, duration=args.duration, sensing=args.sensing, progress=not args.quiet
+        scenario, args.out, duration=args.duration, sensing=args.sensing, progress=not args.quiet, on_step=frames
     )
     print(json.dumps(metrics, indent=2))
     print(f"wrote {args.out}/log.npz, {args.out}/metrics.json", file=sys.stderr)
+    if frames is not None and frames.frames:
+        from srwbc_viz.analysis.rerun_export import write_rrd
+        from srwbc_viz.sim.runner import session_info
+
+        info = session_info(frames.engine, scenario.name, "run")
+        path = write_rrd(frames.array(), info, frames.engine.robot, args.rerun, name=scenario.name)
+        print(f"wrote {path} ({len(frames.frames)} frames; open it with: rerun {path})", file=sys.stderr)
     return 1 if metrics["diverged"] else 0
 
 
@@ -305,7 +327,8 @@ def _parser_replay(sub) -> None:
 def _parser_export(sub) -> None:
     e = sub.add_parser("export", help="rerun a recording headless: log.npz and metrics.json as srwbc-viz run")
     e.add_argument("file", help="a recording (.npz)")
-    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--out", default=None, help="output folder for log.npz and metrics.json (the session rerun)")
+    e.add_argument("--rerun", default=None, metavar="OUT.rrd", help="the recording's frames as a Rerun file")
     e.add_argument("--no-figures", action="store_true", help="only the log and the metrics")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=_export)
@@ -336,6 +359,7 @@ def _parser_run(sub) -> None:
         metavar="KEY=VALUE",
         help="one setting by its dotted key in the scenario file (as srwbc-viz sweep --set, one value)",
     )
+    r.add_argument("--rerun", default=None, metavar="OUT.rrd", help="also a Rerun file: the run's frames every 10 ms")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_run)
 

@@ -127,12 +127,14 @@ def run_scenario(
     save_metrics: bool = True,
     steps: int | None = None,
     commands: list | None = None,
+    on_step=None,
 ) -> tuple[dict, dict]:
     """Run a scenario headless; with ``out_dir``, analyse it and write ``log.npz``, ``metrics.json`` and
     the figures there (each can be left out: a parameter study keeps the metrics, writes them itself).
 
     ``steps`` (instead of a duration) and ``commands``, (step, command) pairs applied before control step
     ``step`` as a live session's log holds them, rerun a recorded session (:mod:`srwbc_viz.sim.recording`).
+    ``on_step(engine)`` runs after each step (e.g. a frame recorder for ``run --rerun``).
 
     Returns (log arrays, metrics). Stops early, with ``diverged`` set in the metrics, if the
     simulation diverges. ``metrics.json`` is written last and atomically (a complete file or none).
@@ -156,6 +158,8 @@ def run_scenario(
         engine.step()
         recorder.add()
         ctrl_us[k] = engine.last.controller_us
+        if on_step is not None:
+            on_step(engine)
         if engine.diverged:
             break
         if progress and (k % 200 == 0 or k == steps - 1):

@@ -1,0 +1,110 @@
+"""`srwbc-viz export FILE --rerun OUT.rrd` and `srwbc-viz run SCENARIO --rerun OUT.rrd`: the file read back with
+Rerun's own reader (rerun.chunk.RrdReader) holds the robot's links posed every frame, both TCP frames and their
+targets, every level's activation series and ‖dτ/dt‖ with their units, one row per frame of the recording."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from srwbc_viz.cli import main
+from srwbc_viz.scenario import load_scenario
+from srwbc_viz.sim.headless import run_scenario
+from srwbc_viz.sim.recording import Recording
+from srwbc_viz.sim.runner import session_info
+
+rr_chunk = pytest.importorskip("rerun.chunk", reason="rerun-sdk (the rerun extra) is not installed")
+
+from srwbc_viz.analysis.rerun_export import FrameRecorder  # noqa: E402
+
+
+def _read(path) -> dict[str, list]:
+    """Entity path → its chunks' record batches (static and temporal)."""
+    out: dict[str, list] = {}
+    for chunk in rr_chunk.RrdReader(path).stream():
+        out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    return out
+
+
+def _column(batches, name) -> list:
+    return [v for b in batches if name in b.schema.names for v in b.column(name).to_pylist()]
+
+
+def _times(batches) -> list:
+    return [v for b in batches if "frame" in b.schema.names for v in b.column("frame").to_pylist()]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """0.4 s of sim1 packed as the live loop publishes frames (every 10 ms), saved as a recording."""
+    frames = FrameRecorder()
+    run_scenario(load_scenario("sim1"), None, duration=0.4, progress=False, figures=False, on_step=frames)
+    info = session_info(frames.engine, "sim1", "test")
+    recording = Recording("sim1", "ideal", frames.layout, 0.001, 400, [], frames.array(), {}, "sim1")
+    path = recording.save(tmp_path_factory.mktemp("rec") / "sim1")
+    return Recording.load(path), info, frames.engine
+
+
+def test_export_rerun_writes_the_robot_tasks_and_series_of_every_frame(recorded, tmp_path):
+    recording, info, engine = recorded
+    out = tmp_path / "sim1.rrd"
+    recording_path = recording.save(tmp_path / "r")
+    assert main(["export", str(recording_path), "--rerun", str(out)]) == 0
+    entities = _read(out)
+    n = len(recording.frames)
+    assert n == 40
+
+    links = sorted({v.link for v in engine.robot.visuals()})
+    assert len(links) >= 15
+    for link in links:
+        batches = entities[f"/robot/{link}"]
+        assert _times(batches) == list(range(n)), link
+        assert any(k.startswith(f"/robot/{link}/visual_") for k in entities), link
+        assert (
+            len(
+                _column(
+                    entities[next(k for k in entities if k.startswith(f"/robot/{link}/visual_"))],
+                    "Mesh3D:vertex_positions",
+                )
+            )
+            >= 1
+        )
+
+    for root in ("tasks", "targets"):
+        for tcp in ("left_tcp", "right_tcp"):
+            batches = entities[f"/{root}/{tcp}"]
+            assert _times(batches) == list(range(n))
+            field = "anchor_pos" if root == "tasks" else "target_pos"
+            k = info.anchors.index(tcp)
+            got = np.array(_column(batches, "Transform3D:translation")).reshape(-1, 3)  # float32 in the file
+            assert np.allclose(got, recording.frames[field][:, k], atol=1e-5)
+
+    # the link poses are the forward kinematics of the recorded q: the right TCP's link moves with the frame
+    tip = np.array(_column(entities["/robot/right_arm_7_link"], "Transform3D:translation")).reshape(-1, 3)
+    assert np.linalg.norm(tip[-1] - tip[0]) > 1e-4
+
+    for name in info.task_names:
+        path = "/plots/Mean\\ activation\\ per\\ level/" + name.replace(" ", "\\ ")
+        batches = entities[path]
+        values = _column(batches, "Scalars:scalars")
+        assert len(values) == n, name
+        i = info.task_names.index(name)
+        assert np.allclose(np.ravel(values), recording.frames["act_mean"][:, i])
+    rate = [k for k in entities if k.startswith("/plots/") and "dτ" in k and "upper" in k]
+    assert len(rate) == 1
+    assert np.allclose(np.ravel(_column(entities[rate[0]], "Scalars:scalars")), recording.frames["tau_rate"])
+    assert _column(entities[rate[0]], "unit") == [["N m/s"]]
+    assert _column(entities[rate[0]], "SeriesLines:names") == [["‖dτ/dt‖ [N m/s]"]]
+
+    ellipsoids = [k for k in entities if k.startswith("/ellipsoids/")]
+    assert {"/ellipsoids/left_tcp_position", "/ellipsoids/right_tcp_position"} <= set(ellipsoids)
+    assert "/wrenches" in entities and "/contacts" in entities
+
+
+def test_run_rerun_writes_a_frame_every_10_ms(tmp_path):
+    out = tmp_path / "run.rrd"
+    code = main(["run", "sim1", "--duration", "0.2", "--out", str(tmp_path / "run"), "--quiet", "--rerun", str(out)])
+    assert code == 0
+    entities = _read(out)
+    assert _times(entities["/tasks/right_tcp"]) == list(range(20))
+    assert (tmp_path / "run" / "log.npz").exists()
