@@ -79,8 +79,16 @@ def _serve(args: argparse.Namespace) -> int:
         raise SrwbcError("give --robot or --scenario, not both")
     scenario = args.robot or args.scenario or "free"
     _checked_scenario(scenario)
-    app = App(host=args.host, port=args.port, scenario=str(scenario), sensing=args.sensing, record_dir=args.record_dir)
-    return _run_app(app, f"serving on {app.url}  (loop priority: {app.sim.priority}; Ctrl-C to stop)")
+    app = App(
+        host=args.host,
+        port=args.port,
+        scenario=str(scenario),
+        sensing=args.sensing,
+        record_dir=args.record_dir,
+        api_port=args.api_port,
+    )
+    api = f"; commands from scripts on {app.remote.url}" if app.remote is not None else ""
+    return _run_app(app, f"serving on {app.url}  (loop priority: {app.sim.priority}{api}; Ctrl-C to stop)")
 
 
 def _run_app(app, banner: str) -> int:
@@ -297,6 +305,14 @@ def _parser_serve(sub) -> None:
     s = sub.add_parser("serve", help="the interactive simulation in the browser (what app.py runs)")
     s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080); a busy port is an error")
+    s.add_argument(
+        "--api-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="also take typed commands from scripts on http://127.0.0.1:PORT (srwbc_viz.viz.remote.Client; "
+        "loopback only; default: off)",
+    )
     s.add_argument(
         "--scenario",
         default=None,

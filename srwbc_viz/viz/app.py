@@ -52,6 +52,7 @@ from srwbc_viz.viz.panels import ControlPanel, TaskPanels
 from srwbc_viz.viz.plots import Plots
 from srwbc_viz.viz.push import PushPanel
 from srwbc_viz.viz.readouts import Readouts
+from srwbc_viz.viz.remote import CommandEndpoint
 from srwbc_viz.viz.scene import RobotBody, RobotScene, frame_camera
 from srwbc_viz.viz.serving import check_port_free, drop_stalled, exposure_warning, is_loopback
 from srwbc_viz.viz.timeline import RECORD_DIR, ReplaySource, SessionRecorder, TimelinePanel
@@ -98,8 +99,11 @@ class App:
         record_dir: str | Path = RECORD_DIR,
         replay: str | Path | None = None,
         health: str | Path | None = None,
+        api_port: int | None = None,
     ):
         check_port_free(host, port)
+        if api_port is not None and replay is None:
+            check_port_free("127.0.0.1", api_port)
         self.replay_path = str(replay) if replay is not None else None
         if replay is not None:
             from srwbc_viz.sim.recording import Recording
@@ -152,8 +156,11 @@ class App:
         self.update_rate = 0.0  # [1/s] of those, over the last second
         self._rate = (0, time.time())
         self._last = {"panel": 0.0, "plot": 0.0, "limits": 0.0}
+        self.remote: CommandEndpoint | None = None  # scripts' commands (viz/remote.py), with api_port
         try:
             self.call(self._build)
+            if api_port is not None and replay is None:
+                self.remote = CommandEndpoint(self, api_port)
         except BaseException:
             self.server.stop()
             self.sim.close()
@@ -258,6 +265,11 @@ class App:
                 return label
         return next(iter(self._scenarios), str(info.scenario))
 
+    @property
+    def session(self) -> str | None:
+        """The session the page shows (commands are sent for it)."""
+        return self._session
+
     def _send(self, cmd: C.Command, client=None) -> int | None:
         """Send a command of the page (for the session it was built for); if it is rejected, here or by the
         loop, the page says why (and ``client``, the page that sent it, gets a notification)."""
@@ -343,6 +355,8 @@ class App:
             sender = self._senders.pop(ack.request_id, None)
             if not ack.ok:
                 self.reject(ack.reason, self.server.get_clients().get(sender) if sender is not None else None)
+        if self.remote is not None and acks:
+            self.remote.answered(acks)
         if self.sim.telemetry is None:  # the loop process died: restarting, or stopped
             run("status", self._show_outage)
             run("health", self.health.write, self, None)
@@ -480,5 +494,7 @@ class App:
                 self._task.result(timeout=5)
             except (concurrent.futures.TimeoutError, concurrent.futures.CancelledError):
                 self._task.cancel()
+        if self.remote is not None:
+            self.remote.close()
         self.server.stop()
         self.sim.close()

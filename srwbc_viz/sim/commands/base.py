@@ -252,11 +252,12 @@ def _from_plain(value):
     return value
 
 
-def command_from_json(item) -> Command:
-    """The command of :func:`command_to_json` (engine commands only); SrwbcError for an unknown type."""
+def command_from_json(item, loop: bool = False) -> Command:
+    """The command of :func:`command_to_json` (engine commands only; with ``loop`` also the loop's, as a client
+    of the server's command endpoint sends them); SrwbcError for an unknown type."""
     name, fields = item
     cls = command_class(name) if isinstance(name, str) else None
-    if cls is None or cls.loop_level:
+    if cls is None or (cls.loop_level and not loop):
         raise SrwbcError(f"a recording holds a command of unknown type {name!r}")
     return cls.from_fields({k: _from_plain(v) for k, v in fields.items()})
 
