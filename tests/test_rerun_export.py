@@ -90,6 +90,10 @@ def test_export_rerun_writes_the_robot_tasks_and_series_of_every_frame(recorded,
         assert len(values) == n, name
         i = info.task_names.index(name)
         assert np.allclose(np.ravel(values), recording.frames["act_mean"][:, i])
+    sim_time = [v.total_seconds() for v in _column(entities["/tasks/right_tcp"], "sim_time")]
+    assert np.allclose(sim_time, recording.frames["t"], atol=1e-9)  # the simulation-time timeline [s]
+    timelines = {n for batches in entities.values() for b in batches for n in b.schema.names}
+    assert "log_time" not in timelines and {"sim_time", "frame"} <= timelines
     rate = [k for k in entities if k.startswith("/plots/") and "dτ" in k and "upper" in k]
     assert len(rate) == 1
     assert np.allclose(np.ravel(_column(entities[rate[0]], "Scalars:scalars")), recording.frames["tau_rate"])

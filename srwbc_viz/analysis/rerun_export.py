@@ -106,6 +106,7 @@ def write_rrd(frames: np.ndarray, info, robot, out: str | Path, name: str = "srw
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(application_id="srwbc-viz", recording_id=None)
+    rec.set_log_time_enabled(False)  # one time line: the simulation's (and the frame index), not wall clock
     rec.save(str(out))
     rec.send_recording_name(name)
     t = frames["t"].astype(float)
