@@ -9,6 +9,7 @@ import pytest
 
 from srwbc_viz.cli import main
 from srwbc_viz.scenario import load_scenario
+from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.headless import run_scenario
 from srwbc_viz.sim.recording import Recording
 from srwbc_viz.sim.runner import session_info
@@ -38,7 +39,8 @@ def _times(batches) -> list:
 def recorded(tmp_path_factory):
     """0.4 s of sim1 packed as the live loop publishes frames (every 10 ms), saved as a recording."""
     frames = FrameRecorder()
-    run_scenario(load_scenario("sim1"), None, duration=0.4, progress=False, figures=False, on_step=frames)
+    push = [(100, C.ApplyWrench("push", "right_tcp", (0.0, 0.0, 30.0)))]  # 30 N up from 0.1 s
+    run_scenario(load_scenario("sim1"), None, progress=False, figures=False, steps=400, commands=push, on_step=frames)
     info = session_info(frames.engine, "sim1", "test")
     recording = Recording("sim1", "ideal", frames.layout, 0.001, 400, [], frames.array(), {}, "sim1")
     path = recording.save(tmp_path_factory.mktemp("rec") / "sim1")
@@ -100,9 +102,26 @@ def test_export_rerun_writes_the_robot_tasks_and_series_of_every_frame(recorded,
     assert _column(entities[rate[0]], "unit") == [["N m/s"]]
     assert _column(entities[rate[0]], "SeriesLines:names") == [["‖dτ/dt‖ [N m/s]"]]
 
+    from srwbc_viz.analysis.rerun_export import plotted_series
+
+    series = plotted_series(info, recording.layout)
+    assert len(series) > 60  # every plotted quantity: per level, joint, link, or a scalar
+    plotted = {k for k in entities if k.startswith("/plots/")}
+    assert len(plotted) == len(series)
+    for path in plotted:
+        assert len(_column(entities[path], "Scalars:scalars")) == n, path
+
     ellipsoids = [k for k in entities if k.startswith("/ellipsoids/")]
     assert {"/ellipsoids/left_tcp_position", "/ellipsoids/right_tcp_position"} <= set(ellipsoids)
-    assert "/wrenches" in entities and "/contacts" in entities
+    from srwbc_viz.viz.scene import FORCE_SCALE
+
+    vectors = _column(entities["/wrenches"], "Arrows3D:vectors")
+    assert len(vectors) == n and vectors[0] == [] and len(vectors[-1]) == 1  # the push from 0.1 s on
+    assert np.allclose(vectors[-1][0], [0.0, 0.0, FORCE_SCALE * 30.0], atol=1e-6)
+    origins = _column(entities["/wrenches"], "Arrows3D:origins")
+    k = int(np.flatnonzero(recording.frames["wrench_active"][-1])[0])
+    assert np.allclose(origins[-1][0], recording.frames["wrench_pos"][-1][k], atol=1e-5)
+    assert "/contacts" in entities and "/wrench_torques" in entities
 
 
 def test_run_rerun_writes_a_frame_every_10_ms(tmp_path):

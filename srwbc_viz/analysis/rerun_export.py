@@ -8,7 +8,8 @@ What a ``.rrd`` holds, every frame on the timelines ``sim_time`` (the frame's si
   logged once, static, as meshes in the link frame (``robot/<link>/visual_<k>``, primitives as trimesh's unit
   shapes scaled), so the viewer places them with the pose.
 - ``tasks/<anchor>`` and ``targets/<anchor>``: each task anchor and its target as a pose with axes.
-- ``wrenches``: the applied wrenches' forces as arrows (``FORCE_SCALE`` m/N, from their points of action);
+- ``wrenches``, ``wrench_torques``: the applied wrenches' forces (``FORCE_SCALE`` m/N) and torques
+  (``TORQUE_SCALE`` m/(N m)) as arrows from their points of action, as the GUI draws them;
   ``contacts``: the contact forces on the robot, arrows ending at the contact points (``CONTACT_SCALE`` m/N).
 - ``ellipsoids/<level>``: the reflected-mass ellipsoid of each level of three coordinates at an anchor, the
   geometry the GUI draws (:func:`srwbc_viz.viz.ellipsoids.ellipsoid`: axes Uᵢ, semi-axes from 1/σ² on a log
@@ -189,7 +190,7 @@ def _anchors(rr, rec, frames, info, indexes) -> None:
 
 def _arrows(rr, rec, frames, t) -> None:
     """Applied wrenches' forces and the contact forces, per frame (their number varies)."""
-    from srwbc_viz.viz.scene import FORCE_COLOR, FORCE_SCALE
+    from srwbc_viz.viz.scene import FORCE_COLOR, FORCE_SCALE, TORQUE_COLOR, TORQUE_SCALE
     from srwbc_viz.viz.world_view import CONTACT_BASE, CONTACT_COLOR, CONTACT_SCALE
 
     for j, frame in enumerate(frames):
@@ -204,6 +205,14 @@ def _arrows(rr, rec, frames, t) -> None:
                 vectors=FORCE_SCALE * frame["wrench_force"][active],
                 colors=FORCE_COLOR,
                 labels=labels,
+            ),
+        )
+        rec.log(  # torques along their axes (right-hand rule), as the GUI draws them
+            "/wrench_torques",
+            rr.Arrows3D(
+                origins=frame["wrench_pos"][active],
+                vectors=TORQUE_SCALE * frame["wrench_torque"][active],
+                colors=TORQUE_COLOR,
             ),
         )
         count = (
