@@ -277,10 +277,10 @@ def export_recording(recording, out: str | Path) -> Path:
     from srwbc_viz.scenario import load_scenario
     from srwbc_viz.sim.engine import Engine
     from srwbc_viz.sim.runner import session_info
-    from srwbc_viz.viz.timeline import _as_recorded
+    from srwbc_viz.viz.timeline import as_recorded
 
     if recording.frames is None or len(recording.frames) == 0:
         raise SrwbcError("the recording holds no frames")
-    engine = Engine(_as_recorded(load_scenario(recording.scenario), recording.layout), sensing=recording.sensing)
+    engine = Engine(as_recorded(load_scenario(recording.scenario), recording.layout), sensing=recording.sensing)
     info = session_info(engine, recording.name or recording.scenario, "rerun")
     return write_rrd(recording.frames, info, engine.robot, out, name=recording.name or recording.scenario)

@@ -25,7 +25,7 @@ from srwbc_viz.sim import commands as C
 from srwbc_viz.sim.recording import Recording, from_session
 from srwbc_viz.viz.plots import PLOT_WINDOW
 
-__all__ = ["RECORD_DIR", "ReplaySource", "SessionRecorder", "TimelinePanel"]
+__all__ = ["RECORD_DIR", "ReplaySource", "SessionRecorder", "TimelinePanel", "as_recorded"]
 
 RECORD_DIR = Path("recordings")
 MAX_RECORDED_FRAMES = 360_000  # 1 h at the telemetry's 100 Hz (~2 kB a frame on the default robot)
@@ -127,7 +127,7 @@ class _ReplayTelemetry:
         return [src.frames[k].copy() for k in range(start, end)], end
 
 
-def _as_recorded(scenario, layout):
+def as_recorded(scenario, layout):
     """The scenario with the hierarchy its recording has: a recording made before the shipped hierarchies got
     their limit levels (issue 22: joint limits, self-collision) has its levels without them; any other
     difference is an error naming both."""
@@ -162,7 +162,7 @@ class ReplaySource:
         self.recording = recording
         self.frames = recording.frames
         self.t = self.frames["t"].astype(float)
-        engine = Engine(_as_recorded(load_scenario(recording.scenario), recording.layout), sensing=recording.sensing)
+        engine = Engine(as_recorded(load_scenario(recording.scenario), recording.layout), sensing=recording.sensing)
         self._info0 = session_info(engine, recording.name or recording.scenario, "replay-0")
         if tuple(engine.robot.joint_names) and len(self.frames[0]["q"]) != engine.n:
             raise SrwbcError("the recording's robot has another number of joints than its robot file now")
