@@ -24,7 +24,7 @@ from srwbc_viz.config import REPO_ROOT
 README = (REPO_ROOT / "README.md").read_text()
 
 if importlib.util.find_spec("sphinx") is None:  # CI installs .[test], which has the docs extra: there it must run
-    if os.environ.get("CI"):
+    if os.environ.get("CI") or os.environ.get("SRWBC_REQUIRE_EXTRAS") == "1":
         raise RuntimeError('tests/test_docs.py needs Sphinx (pip install -e ".[test]" or ".[docs]")')
     pytest.skip('Sphinx is not installed (pip install -e ".[docs]")', allow_module_level=True)
 

@@ -4,6 +4,9 @@ targets, every level's activation series and ‖dτ/dt‖ with their units, one 
 
 from __future__ import annotations
 
+import importlib.util
+import os
+
 import numpy as np
 import pytest
 
@@ -14,6 +17,8 @@ from srwbc_viz.sim.headless import run_scenario
 from srwbc_viz.sim.recording import Recording
 from srwbc_viz.sim.runner import session_info
 
+if os.environ.get("SRWBC_REQUIRE_EXTRAS") == "1" and importlib.util.find_spec("rerun") is None:
+    raise RuntimeError('tests/test_rerun_export.py needs rerun-sdk (pip install -e ".[test]" or ".[rerun]")')
 rr_chunk = pytest.importorskip("rerun.chunk", reason="rerun-sdk (the rerun extra) is not installed")
 
 from srwbc_viz.analysis.rerun_export import FrameRecorder  # noqa: E402
