@@ -163,6 +163,9 @@ class RobotConfig:
         platform_joints: Velocity-controlled joints (admittance interface); the others are torque-controlled.
         servo_velocity_gain: Velocity-servo gain per platform joint [N s/m or N m s/rad].
         servo_position_gain: Drift correction of the servo [1/s].
+        servo_force_feedforward: The servo's command also carries the admittance's force: v_cmd + τ_p/k_v, so
+            the servo applies the force the admittance's dynamics assumed (τ_p: the controller's platform
+            entries) instead of building it up from a velocity error τ_p/k_v; off: the paper's runs.
         max_torque: Divergence bound on any commanded joint torque [N m or N].
         max_velocity: Divergence bound on any joint velocity [rad/s or m/s].
         package_dirs: Where ``package://`` meshes are looked for first.
@@ -191,6 +194,7 @@ class RobotConfig:
     mimic: str = "follow"
     joint_limits: JointLimits | None = None
     collision: CollisionConfig = field(default_factory=CollisionConfig)
+    servo_force_feedforward: bool = False
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -277,6 +281,7 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     with platform.attributing():
         kv = tuple(number("servo_velocity_gain", v, positive, "> 0") for v in kv)
     kp = platform.number("servo_position_gain", 20.0, check=non_negative, allowed="≥ 0 [1/s]")
+    feedforward = platform.boolean("servo_force_feedforward", False)
     platform.finish()
     limits = top.table("limits", {})
     max_torque = limits.number("max_torque", 5000.0, check=positive, allowed="> 0 [N m or N]")
@@ -301,6 +306,7 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
         mimic,
         joint_limits,
         collision,
+        feedforward,
     )
 
 

@@ -169,11 +169,12 @@ def test_default_robot_300N_push_within_the_efforts_and_off_the_stops(tmp_path, 
     assert ratio_off > 1.05 and not unclipped_off
 
 
-def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, force: float):
+def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, force: float, feedforward=None):
     """The push with the torque limits on (no limit levels: joint limits, self-collision) and the same push on
-    motors without effort limits and a controller without torque limits: (task names, log limited, log
-    unsaturated, levels scaled). (The top level is never scaled: with a rank-0 self-collision level on top, the
-    level below it would be.)"""
+    motors without effort limits and a controller without torque limits: (task names, max |error difference|
+    per level, levels scaled). ``feedforward``: the platform servo's ``servo_force_feedforward`` (None: as the
+    robot.toml has it)."""
+    folder.mkdir(parents=True, exist_ok=True)
     text = without_self_collision(without_limits(controller_text))
     limited = folder / "limited.toml"
     limited.write_text(text.replace("torque_limits = false", "torque_limits = true"))
@@ -181,6 +182,11 @@ def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, 
     unlimited.write_text(text)
     robot_free = folder / "robot_free.toml"
     text = robot.read_text().replace("../models/", str(STATIC_CONFIG.parent / "models") + "/")
+    if feedforward is not None:
+        assert "servo_force_feedforward = false" in text
+        text = text.replace("servo_force_feedforward = false", f"servo_force_feedforward = {str(feedforward).lower()}")
+        robot = folder / "robot_limited.toml"
+        robot.write_text(text)
     if "[robot.joint_limits]\n" in text:  # (init writes the table with its switches)
         text = text.replace(
             "[robot.joint_limits]\nposition = true\neffort = true",
@@ -296,13 +302,30 @@ def test_panda_a_level_above_a_saturated_one_tracks_as_in_the_unsaturated_run(tm
         assert diffs[i] < 1e-3, (names[i - 1], diffs[i])
 
 
-def test_default_robot_saturation_keeps_the_upper_levels_near_the_unsaturated_run(tmp_path):
-    """The same on the default robot under the 300 N push (levels 4-6 scaled): the right hand's levels stay within
-    2 mm / 2 mrad of the unsaturated run and the platform within 1 cm. Not the 1 mm of a fixed base: the platform
-    is velocity-controlled through its admittance, not by the torque (21) assumes, so the torque the limits take
-    from the lower levels moves it, and the right hand with it (measured 5.9 mm platform, 1.3 mm, 1.4 mrad)."""
-    names, diffs, scaled = saturation_runs(tmp_path, ROBOT, SHIPPED.read_text(), "left_tcp", 300.0)
+def test_default_robot_a_level_above_a_saturated_one_tracks_within_1mm_of_the_unsaturated_run(tmp_path):
+    """Strict priority under torque saturation on the default robot: the 300 N push makes the torque limits give
+    up levels 4-6; the platform and the right hand's levels above them stay within 1 mm / 1 mrad of the run whose
+    motors and controller have no torque limits (measured 0.000 mm, 0.05 mm, 0.09 mrad). Both runs with the platform
+    servo's force feedforward (without it the velocity servo builds up the admittance's force from a velocity error,
+    and the arm's reaction, large while the given-up levels come back, moves the platform: the next test) and the
+    exact μ (the shipped numerical μ's rate limit lags the fast arm: 1.3 mm, the test after)."""
+    text = SHIPPED.read_text().replace('mu_mode = "numeric"', 'mu_mode = "exact"')
+    names, diffs, scaled = saturation_runs(tmp_path, ROBOT, text, "left_tcp", 300.0, feedforward=True)
     assert min(scaled) >= 4, scaled
-    assert diffs[names.index("platform") + 1] < 0.01
+    for i in range(1, min(scaled)):
+        assert diffs[i] < 1e-3, (names[i - 1], diffs)
+
+
+def test_default_robot_saturation_with_the_shipped_servo_and_mu(tmp_path):
+    """Where the 1 mm above needs the servo's feedforward and the exact μ: with the shipped numerical μ the
+    platform still stays within 1 mm (feedforward on) and the right hand within 2 mm / 2 mrad (measured 1.3); with
+    the shipped robot.toml (no feedforward) the platform moves 5.9 mm differently (the servo's lag, not the
+    controller: its model rows of the platform are decoupled from the scaled levels to 1e-13 m/s²)."""
+    text = SHIPPED.read_text()
+    names, diffs, scaled = saturation_runs(tmp_path / "ff", ROBOT, text, "left_tcp", 300.0, feedforward=True)
+    assert min(scaled) >= 4, scaled
+    assert diffs[names.index("platform") + 1] < 1e-3
     for task in ("right_tcp_position", "right_tcp_orientation"):
         assert diffs[names.index(task) + 1] < 2e-3, (task, diffs)
+    names, diffs, _ = saturation_runs(tmp_path / "plain", ROBOT, text, "left_tcp", 300.0)
+    assert diffs[names.index("platform") + 1] > 2e-3, diffs

@@ -49,8 +49,8 @@ def test_limit_torque_is_the_largest_feasible_scale_lowest_first():
         lvl = rng.normal(0, 30, (r, n)) * rng.random((r, 1))
         effort = rng.uniform(20, 90, n)
         effort[rng.random(n) < 0.2] = np.inf
-        scale, tau, report = np.empty(r), np.empty(n), np.empty(2)
-        limit_torque(g, lvl, r, effort, scale, tau, np.empty(n), report)
+        scale, tau, report = np.ones(r), np.empty(n), np.empty(2)
+        limit_torque(g, lvl, r, 1, effort, scale, tau, np.empty(n), report)
         full = g + lvl.sum(0)
         finite = effort < np.inf
         assert report[1] == pytest.approx(np.max(np.abs(full[finite]) / effort[finite]))

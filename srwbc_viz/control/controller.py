@@ -310,6 +310,11 @@ class Controller:
         ws.effort[:] = self._effort
         ws.limits_on[0] = int(on)
         ws.tau_scale[:] = 1.0
+        # the limit levels at the top (a band's rows: they hold the joints off their stops) get the effort first
+        kept = 0
+        while kept < len(self.hierarchy.tasks) and self.hierarchy.tasks[kept].zero_reference:
+            kept += 1
+        ws.tau_kept[0] = max(kept, 1)
         ws.tau_report[:] = 0.0
         self.params = replace(self.params, torque_limits=on)
 

@@ -14,7 +14,8 @@ Each :meth:`Engine.step` is one 1 ms control period:
 4. ``Controller.step`` gives τ;
 5. admittance interface of the platform: the platform rows of the whole-body forward dynamics
    q̈ = M⁻¹(τ + τ^ext − C q̇ − g) driven by the controller's virtual forces are integrated to a
-   desired platform velocity, which MuJoCo's velocity servos track;
+   desired platform velocity, which MuJoCo's velocity servos track (with ``[platform]
+   servo_force_feedforward`` the command adds τ_p/k_v: the servo applies the admittance's force at once);
 6. ``mj_step``; the contacts of the step are read (their τ^ext enters the energy balance of this step
    and the sensing of the next); divergence (NaN/inf, torque or velocity beyond the robot's limits) is recorded
    in :attr:`Engine.diverged` and the engine refuses to step until :meth:`reset`.
@@ -109,6 +110,7 @@ class Engine:
         self.upper_idx = self.world.torque_idx
         self._servo_kv = np.asarray(scenario.robot.servo_velocity_gain, dtype=float)
         self._servo_kp = scenario.robot.servo_position_gain
+        self._servo_ff = scenario.robot.servo_force_feedforward
         self._no_platform = np.zeros(0)
         self.diverged: str | None = None
         self.state_version = 0  # counts changes of the state a restart keeps (the loop re-writes it then)
@@ -354,6 +356,8 @@ class Engine:
             self.v_adm += ddq[pidx] * self.dt
             self.q_adm += self.v_adm * self.dt
             v_cmd = self.v_adm + self._servo_kp * (self.q_adm - q[pidx])
+            if self._servo_ff:  # the force the admittance's dynamics assumed, through the servo's gain
+                v_cmd = v_cmd + tau[pidx] / self._servo_kv
         self.world.step(tau, v_cmd)
         self.t = self.world.time
         self.contacts = contacts = self.contact_reader.read()

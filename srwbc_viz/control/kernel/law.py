@@ -237,7 +237,7 @@ def control_law(w, dq, nsc):
     workspace ``w``; writes τ to ``w.tau`` (n,), Fᵢ,ctrl + ((μ − μ̄)v)ᵢ to ``w.F`` (Σm,) and ẋ − ẋ_des
     to ``w.xdt``.
     """
-    M, C, g, J, Jdot, off, L, VT = w.M, w.C, w.g, w.J, w.Jdot, w.off, w.L, w.VT
+    M, C, g, J, Jdot, off, L = w.M, w.C, w.g, w.J, w.Jdot, w.off, w.L
     JT, JdT, UT, sig, act, xerr = w.JshT, w.Jsh_dotT, w.UT, w.sig, w.act, w.xerr
     xd_des, xdd_des, Kbar, Dbar, ff_on, dyn_on = w.xd_des, w.xdd_des, w.Kbar, w.Dbar, w.ff_on, w.dyn_on
     tau, F, xdt, fext, tau_ext, diag_gains = w.tau, w.F, w.xdt, w.fext, w.tau_ext, w.diag_gains
@@ -390,57 +390,59 @@ def control_law(w, dq, nsc):
     for k in range(n):
         wv[k] = 0.0
     for i in range(r):
-        o = off[i]
-        m = off[i + 1] - o
-        for j in range(m):
-            c = act[o + j] * sig[o + j]
-            if c == 0.0:
-                continue
-            s = 0.0
-            for a in range(m):
-                s += UT[o + j, o + a] * F[o + a]
-            s *= c
-            for k in range(n):
-                wv[k] += VT[o + j, k] * s
+        _add_level_wv(w, i, wv)
+    _add_L_times(L, wv, g, tau)
+
+
+@jit
+def _add_level_wv(w, i, wv):
+    r"""wv += Vᵢ AΣ Uᵢᵀ Fᵢ, level i's part of L⁻¹τ (J̄ᵢᵀ Fᵢ = L Vᵢ AΣ Uᵢᵀ Fᵢ, from (18a))."""
+    VT, UT, sig, act, F, off = w.VT, w.UT, w.sig, w.act, w.F, w.off
+    n = VT.shape[1]
+    o = off[i]
+    m = off[i + 1] - o
+    for j in range(m):
+        c = act[o + j] * sig[o + j]
+        if c == 0.0:
+            continue
+        s = 0.0
+        for a in range(m):
+            s += UT[o + j, o + a] * F[o + a]
+        s *= c
+        for k in range(n):
+            wv[k] += VT[o + j, k] * s
+
+
+@jit
+def _add_L_times(L, wv, b, out):
+    """out = b + L wv for lower-triangular L."""
+    n = L.shape[0]
     for k in range(n):
-        s = g[k]
+        s = b[k]
         for c in range(k + 1):
             s += L[k, c] * wv[c]
-        tau[k] = s
+        out[k] = s
 
 
 @jit
 def _limited_torque(w, r):
     r"""τ of (21) within the efforts: the per-level torques τᵢ = J̄ᵢᵀ Fᵢ = L Vᵢ AΣ Uᵢᵀ Fᵢ into ``w.tau_lvl``,
-    then ``torque_limits.limit_torque`` (the lowest levels scaled first)."""
-    L, VT, UT, sig, act, F, off, tau_lvl = w.L, w.VT, w.UT, w.sig, w.act, w.F, w.off, w.tau_lvl
-    n = L.shape[0]
-    wv = w.sc_n[0]
+    then ``torque_limits.limit_torque`` (the lowest levels scaled first, the ``w.tau_kept`` top ones never)."""
+    tau_lvl = w.tau_lvl
+    n = w.L.shape[0]
+    wv, zero = w.sc_n[0], w.sc_n[1]
+    for k in range(n):
+        zero[k] = 0.0
     for i in range(r):
-        o = off[i]
-        m = off[i + 1] - o
         if w.zero_level[i]:
             for k in range(n):
                 tau_lvl[i, k] = 0.0
             continue
         for k in range(n):
             wv[k] = 0.0
-        for j in range(m):
-            c = act[o + j] * sig[o + j]
-            if c == 0.0:
-                continue
-            s = 0.0
-            for a in range(m):
-                s += UT[o + j, o + a] * F[o + a]
-            s *= c
-            for k in range(n):
-                wv[k] += VT[o + j, k] * s
-        for k in range(n):
-            s = 0.0
-            for c in range(k + 1):
-                s += L[k, c] * wv[c]
-            tau_lvl[i, k] = s
-    limit_torque(w.g, tau_lvl, r, w.effort, w.tau_scale, w.tau, w.sc_n[1], w.tau_report)
+        _add_level_wv(w, i, wv)
+        _add_L_times(w.L, wv, zero, tau_lvl[i])
+    limit_torque(w.g, tau_lvl, r, w.tau_kept[0], w.effort, w.tau_scale, w.tau, w.sc_n[1], w.tau_report)
 
 
 @jit

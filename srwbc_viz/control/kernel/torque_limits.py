@@ -9,8 +9,10 @@ closed loop (29). τ is affine in each sᵢ, so the largest sᵢ that fits the e
     τ(s) = b + s c,  |τₖ| ≤ eₖ  ⇔  s ≤ (sign(cₖ) eₖ − bₖ)/cₖ  for every k with cₖ ≠ 0  (given |b| ≤ e)
 
 with b = g + Σⱼ<ᵢ τⱼ (the levels above at full strength, those below at 0) and c = τᵢ. The lowest level
-is scaled first; only when sᵣ = 0 is not enough (b itself exceeds) is level r − 1 scaled, and so on. The top
-level is never scaled: if g + τ₁ alone exceeds, τ is clipped to the efforts (saturation, reported).
+is scaled first; only when sᵣ = 0 is not enough (b itself exceeds) is level r − 1 scaled, and so on. The
+``kept`` top levels are never scaled (the first, and every limit level at the top: their rows hold the joints
+off their stops and the links apart, so they get the effort first); if g + Σ_{i<kept} τᵢ alone exceeds, τ is
+clipped to the efforts (saturation, reported).
 """
 
 from __future__ import annotations
@@ -59,16 +61,17 @@ def _largest_scale(base, c, effort):
 
 
 @jit
-def limit_torque(g, tau_lvl, r, effort, scale, tau, base, report):
+def limit_torque(g, tau_lvl, r, kept, effort, scale, tau, base, report):
     r"""τ = g + Σᵢ sᵢ τᵢ within the efforts, the lowest levels given up first (module docstring).
 
     Args:
         g: Gravity torque (n,). tau_lvl: Per-level torques τᵢ = J̄ᵢᵀ Fᵢ (r, n). r: Number of levels.
+        kept: The top levels never scaled (≥ 1).
         effort: Per-joint |τ| limit (n,) [N m or N]; inf: unlimited.
         scale: Out (r,): the factors sᵢ (1: kept, 0: given up).
         tau: Out (n,): the limited torque.
         base: Scratch (n,).
-        report: Out (2,): [number of joints clipped (0 unless the top level alone exceeds), the
+        report: Out (2,): [number of joints clipped (0 unless the kept levels alone exceed), the
             hierarchy's demand max |τₖ,unlimited|/eₖ].
     """
     n = g.shape[0]
@@ -83,7 +86,7 @@ def limit_torque(g, tau_lvl, r, effort, scale, tau, base, report):
     report[1] = _demand(tau, effort)
     if report[1] <= 1.0:
         return
-    for i in range(r - 1, 0, -1):
+    for i in range(r - 1, kept - 1, -1):
         for k in range(n):  # b = g + Σⱼ<ᵢ τⱼ (summed afresh: no cancellation from the full sum)
             s = g[k]
             for j in range(i):
@@ -99,8 +102,10 @@ def limit_torque(g, tau_lvl, r, effort, scale, tau, base, report):
             return
         scale[i] = 0.0
     clipped = 0
-    for k in range(n):  # the top level alone exceeds: saturate
-        v = g[k] + tau_lvl[0, k]
+    for k in range(n):  # the kept levels alone exceed: saturate
+        v = g[k]
+        for j in range(kept):
+            v += tau_lvl[j, k]
         e = effort[k]
         if abs(v) > e:
             clipped += 1

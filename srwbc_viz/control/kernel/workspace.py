@@ -61,6 +61,9 @@ LAYOUT: tuple[Field, ...] = (
     Field("effort", "f8", ("n",), "per-joint |τ| limit [N m or N]; inf: unlimited"),
     Field("limits_on", "i8", (1,), "1: τ is kept within ``effort`` (kernel.torque_limits)"),
     Field("tau_lvl", "f8", ("r", "n"), "per-level torques J̄ᵢᵀFᵢ of (21) (filled while limits are on)"),
+    Field(
+        "tau_kept", "i8", (1,), "torque limits: the top levels never scaled (≥ 1: the limit levels, at least the first)"
+    ),
     # ---- task rows and references
     Field("J", "f8", ("m", "n"), "stacked task Jacobians Jᵢ"),
     Field("Jdot", "f8", ("m", "n"), "their time derivatives J̇ᵢ"),
