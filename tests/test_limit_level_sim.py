@@ -329,3 +329,23 @@ def test_default_robot_saturation_with_the_shipped_servo_and_mu(tmp_path):
         assert diffs[names.index(task) + 1] < 2e-3, (task, diffs)
     names, diffs, _ = saturation_runs(tmp_path / "plain", ROBOT, text, "left_tcp", 300.0)
     assert diffs[names.index("platform") + 1] > 2e-3, diffs
+
+
+def test_panda_close_to_the_base_the_limit_levels_get_the_effort_first(tmp_path, panda):
+    """Panda's hand sent close to its base with both limit levels (as init writes them, MuJoCo's collisions on):
+    the torque limits give up the hand's levels and the posture, never the joint-limit or the self-collision
+    level (before, the self-collision level was scaled to 0.70), and τ stays within the efforts. (joint4 still ends
+    past its stop, by 9 mrad with the torque limits and 15 mrad without them: the joint arrives at 2 rad/s while
+    the two levels and the unreachable target oscillate; not the torque limits: README "Known limitations".)"""
+    folder, _ = panda
+    body = '[[reference.target]]\nt = 2.0\ntask = "panda_hand_tcp_position"\nposition = [0.1, 0.0, 0.25]\n'
+    sc, log = run(scenario_file(folder, folder / "robot.toml", folder / "controller.toml", body, 4.0), tmp_path / "on")
+    names = [str(n) for n in log["task_names"]]
+    assert names[:2] == ["joint_limits", "self_collision"]
+    ratio, unclipped = effort_check(sc, log)
+    assert ratio <= 1.0 + 1e-9 and unclipped, ratio
+    assert np.max(log["torque_demand"]) > 1.05  # the hierarchy asked more than the efforts
+    assert min(np.min(log[f"torque_scale_{i}"]) for i in range(3, len(names) + 1)) < 1.0
+    assert np.min(log["torque_scale_1"]) == 1.0 and np.min(log["torque_scale_2"]) == 1.0
+    dist = distances(sc, log)
+    print(f"Panda close to the base, both limit levels: joint4 {dist['panda_joint4'] * 1e3:.1f} mrad from its stop")

@@ -14,6 +14,7 @@ from srwbc_viz.control import Controller, kernel
 from srwbc_viz.control.kernel.torque_limits import limit_torque
 from srwbc_viz.errors import InvalidParameter
 from srwbc_viz.perf.bench import moving_trajectory
+from srwbc_viz.robot.self_collision import controller_geometry
 
 ARMS_AND_TORSO = "torso_* *_arm_*"
 
@@ -39,32 +40,34 @@ def tracked_states(robot, steps: int = 600, amplitude: float = 0.25, lag: float 
 
 def test_limit_torque_is_the_largest_feasible_scale_lowest_first():
     """On random per-level torques: |τ| ≤ e; each sᵢ ∈ [0, 1]; a level is scaled only when every level below
-    it is at 0; the scaled level's s is the largest that fits (s + 1e-9 does not); the top level is never
-    scaled, and τ is clipped (and counted) only when g + τ₁ alone exceeds."""
+    it is at 0; the scaled level's s is the largest that fits (s + 1e-9 does not); the ``kept`` top levels (1 to
+    3) are never scaled, and τ is clipped (and counted) only when g + their torques alone exceed."""
     rng = np.random.default_rng(22)
     n, r = 9, 5
     seen_scaled, seen_clip = 0, 0
-    for _ in range(400):
+    for trial in range(400):
+        kept = 1 + trial % 3  # the top levels never scaled (the limit levels)
         g = rng.normal(0, 20, n)
         lvl = rng.normal(0, 30, (r, n)) * rng.random((r, 1))
         effort = rng.uniform(20, 90, n)
         effort[rng.random(n) < 0.2] = np.inf
         scale, tau, report = np.ones(r), np.empty(n), np.empty(2)
-        limit_torque(g, lvl, r, 1, effort, scale, tau, np.empty(n), report)
+        limit_torque(g, lvl, r, kept, effort, scale, tau, np.empty(n), report)
         full = g + lvl.sum(0)
         finite = effort < np.inf
         assert report[1] == pytest.approx(np.max(np.abs(full[finite]) / effort[finite]))
         assert np.all(np.abs(tau) <= effort)
-        assert scale[0] == 1.0 and np.all((scale >= 0) & (scale <= 1))
+        assert np.all(scale[:kept] == 1.0) and np.all((scale >= 0) & (scale <= 1))
         given_up = np.flatnonzero(scale < 1.0)
         if given_up.size:
             top = given_up[0]
             assert np.all(scale[top + 1 :] == 0.0), scale
         if report[0] > 0:
             seen_clip += 1
-            assert np.all(scale[1:] == 0.0)
-            assert np.any(np.abs(g + lvl[0])[finite] > effort[finite])
-            assert np.allclose(tau, np.clip(g + lvl[0], -effort, effort))
+            assert np.all(scale[kept:] == 0.0)
+            top = g + lvl[:kept].sum(0)
+            assert np.any(np.abs(top)[finite] > effort[finite])
+            assert np.allclose(tau, np.clip(top, -effort, effort))
             continue
         assert np.allclose(tau, g + scale @ lvl, atol=1e-9)
         if report[1] <= 1.0:
@@ -168,3 +171,14 @@ def test_effort_arguments_are_checked(make_limited, robot):
     c.set_torque_limits(False)
     assert c.workspace.limits_on[0] == 0 and not c.params.torque_limits
     assert "tau_lvl" in {f.name for f in kernel.LAYOUT}
+
+
+def test_the_limit_levels_at_the_top_are_never_scaled(robot, controller_config, shipped_controller_config):
+    """The shipped hierarchy (joint limits, self-collision, the paper's six): both limit levels are kept whole
+    by the torque limits (they hold the joints off their stops and the links apart: the effort goes to them
+    first); without them only the top level is."""
+    cfg = shipped_controller_config
+    ctrl = Controller.from_config(robot.pin_model, cfg, geometry=controller_geometry(robot, cfg.tasks))
+    assert [t.kind for t in ctrl.tasks[:2]] == ["joint_limits", "self_collision"]
+    assert ctrl.workspace.tau_kept[0] == 2
+    assert Controller.from_config(robot.pin_model, controller_config).workspace.tau_kept[0] == 1
