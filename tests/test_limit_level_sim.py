@@ -169,11 +169,12 @@ def test_default_robot_300N_push_within_the_efforts_and_off_the_stops(tmp_path, 
     assert ratio_off > 1.05 and not unclipped_off
 
 
-def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, force: float):
+def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, force: float, feedforward=None):
     """The push with the torque limits on (no limit levels: joint limits, self-collision) and the same push on
-    motors without effort limits and a controller without torque limits: (task names, log limited, log
-    unsaturated, levels scaled). (The top level is never scaled: with a rank-0 self-collision level on top, the
-    level below it would be.)"""
+    motors without effort limits and a controller without torque limits: (task names, max |error difference|
+    per level, levels scaled). ``feedforward``: the platform servo's ``servo_force_feedforward`` (None: as the
+    robot.toml has it)."""
+    folder.mkdir(parents=True, exist_ok=True)
     text = without_self_collision(without_limits(controller_text))
     limited = folder / "limited.toml"
     limited.write_text(text.replace("torque_limits = false", "torque_limits = true"))
@@ -181,6 +182,11 @@ def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, 
     unlimited.write_text(text)
     robot_free = folder / "robot_free.toml"
     text = robot.read_text().replace("../models/", str(STATIC_CONFIG.parent / "models") + "/")
+    if feedforward is not None:
+        assert "servo_force_feedforward = false" in text
+        text = text.replace("servo_force_feedforward = false", f"servo_force_feedforward = {str(feedforward).lower()}")
+        robot = folder / "robot_limited.toml"
+        robot.write_text(text)
     if "[robot.joint_limits]\n" in text:  # (init writes the table with its switches)
         text = text.replace(
             "[robot.joint_limits]\nposition = true\neffort = true",
@@ -243,9 +249,9 @@ def test_panda_awkward_target_stays_off_the_stops_with_the_level_and_reaches_the
     body = f'[[reference.target]]\nt = 2.0\ntask = "panda_hand_tcp_position"\nposition = {list(PANDA_TARGETS[name])}\n'
     # the joint-limit level and the torque limits, as init writes them, on a Panda without collision geometry and
     # without init's self-collision level (as before issue 21's collisions): with them, the target close to the
-    # base ends with joint4 6 mrad past its stop (the self-collision level pushing the hand from the base while the
-    # torques saturate), and with MuJoCo's collisions but no self-collision level the hand's contact with the base
-    # diverges (joint7 past 25 rad/s): open problems, docs/limitations.md
+    # base ends with joint4 9 mrad past its stop (arriving at 2 rad/s while the two levels and the target oscillate:
+    # test_panda_close_to_the_base_...), and with MuJoCo's collisions but no self-collision level the hand's
+    # contact with the base diverges (joint7 past 25 rad/s): open problems, docs/limitations.md
     on = folder / "controller_no_self_collision.toml"
     on.write_text(without_self_collision((folder / "controller.toml").read_text()))
     robot = folder / "robot_no_collision.toml"
@@ -296,13 +302,50 @@ def test_panda_a_level_above_a_saturated_one_tracks_as_in_the_unsaturated_run(tm
         assert diffs[i] < 1e-3, (names[i - 1], diffs[i])
 
 
-def test_default_robot_saturation_keeps_the_upper_levels_near_the_unsaturated_run(tmp_path):
-    """The same on the default robot under the 300 N push (levels 4-6 scaled): the right hand's levels stay within
-    2 mm / 2 mrad of the unsaturated run and the platform within 1 cm. Not the 1 mm of a fixed base: the platform
-    is velocity-controlled through its admittance, not by the torque (21) assumes, so the torque the limits take
-    from the lower levels moves it, and the right hand with it (measured 5.9 mm platform, 1.3 mm, 1.4 mrad)."""
-    names, diffs, scaled = saturation_runs(tmp_path, ROBOT, SHIPPED.read_text(), "left_tcp", 300.0)
+def test_default_robot_a_level_above_a_saturated_one_tracks_within_1mm_of_the_unsaturated_run(tmp_path):
+    """Strict priority under torque saturation on the default robot: the 300 N push makes the torque limits give
+    up levels 4-6; the platform and the right hand's levels above them stay within 1 mm / 1 mrad of the run whose
+    motors and controller have no torque limits (measured 0.000 mm, 0.05 mm, 0.09 mrad). Both runs with the platform
+    servo's force feedforward (without it the velocity servo builds up the admittance's force from a velocity error,
+    and the arm's reaction, large while the given-up levels come back, moves the platform: the next test) and the
+    exact μ (the shipped numerical μ's rate limit lags the fast arm: 1.3 mm, the test after)."""
+    text = SHIPPED.read_text().replace('mu_mode = "numeric"', 'mu_mode = "exact"')
+    names, diffs, scaled = saturation_runs(tmp_path, ROBOT, text, "left_tcp", 300.0, feedforward=True)
     assert min(scaled) >= 4, scaled
-    assert diffs[names.index("platform") + 1] < 0.01
+    for i in range(1, min(scaled)):
+        assert diffs[i] < 1e-3, (names[i - 1], diffs)
+
+
+def test_default_robot_saturation_with_the_shipped_servo_and_mu(tmp_path):
+    """Where the 1 mm above needs the servo's feedforward and the exact μ: with the shipped numerical μ the
+    platform still stays within 1 mm (feedforward on) and the right hand within 2 mm / 2 mrad (measured 1.3); with
+    the shipped robot.toml (no feedforward) the platform moves 5.9 mm differently (the servo's lag, not the
+    controller: its model rows of the platform are decoupled from the scaled levels to 1e-13 m/s²)."""
+    text = SHIPPED.read_text()
+    names, diffs, scaled = saturation_runs(tmp_path / "ff", ROBOT, text, "left_tcp", 300.0, feedforward=True)
+    assert min(scaled) >= 4, scaled
+    assert diffs[names.index("platform") + 1] < 1e-3
     for task in ("right_tcp_position", "right_tcp_orientation"):
         assert diffs[names.index(task) + 1] < 2e-3, (task, diffs)
+    names, diffs, _ = saturation_runs(tmp_path / "plain", ROBOT, text, "left_tcp", 300.0)
+    assert diffs[names.index("platform") + 1] > 2e-3, diffs
+
+
+def test_panda_close_to_the_base_the_limit_levels_get_the_effort_first(tmp_path, panda):
+    """Panda's hand sent close to its base with both limit levels (as init writes them, MuJoCo's collisions on):
+    the torque limits give up the hand's levels and the posture, never the joint-limit or the self-collision
+    level (before, the self-collision level was scaled to 0.70), and τ stays within the efforts. (joint4 still ends
+    past its stop, by 9 mrad with the torque limits and 15 mrad without them: the joint arrives at 2 rad/s while
+    the two levels and the unreachable target oscillate; not the torque limits: README "Known limitations".)"""
+    folder, _ = panda
+    body = '[[reference.target]]\nt = 2.0\ntask = "panda_hand_tcp_position"\nposition = [0.1, 0.0, 0.25]\n'
+    sc, log = run(scenario_file(folder, folder / "robot.toml", folder / "controller.toml", body, 4.0), tmp_path / "on")
+    names = [str(n) for n in log["task_names"]]
+    assert names[:2] == ["joint_limits", "self_collision"]
+    ratio, unclipped = effort_check(sc, log)
+    assert ratio <= 1.0 + 1e-9 and unclipped, ratio
+    assert np.max(log["torque_demand"]) > 1.05  # the hierarchy asked more than the efforts
+    assert min(np.min(log[f"torque_scale_{i}"]) for i in range(3, len(names) + 1)) < 1.0
+    assert np.min(log["torque_scale_1"]) == 1.0 and np.min(log["torque_scale_2"]) == 1.0
+    dist = distances(sc, log)
+    print(f"Panda close to the base, both limit levels: joint4 {dist['panda_joint4'] * 1e3:.1f} mrad from its stop")
