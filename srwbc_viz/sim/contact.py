@@ -16,6 +16,16 @@ and the generalized force of the contacts on the robot, what they add to τ^ext 
 which holds over step k, so it enters the energy balance of step k and, through :class:`ContactSensor` (the
 latest one known, low-passed as a force sensor is), the sensing of the next control step. Only contacts with
 the robot on at least one side count (an object resting on the floor is not the robot's business).
+
+A **self-contact** (both sides the robot's links) is internal: its two wrenches, f on one link and −f on the
+other at the same point, are a constraint reaction inside the robot, not an interaction with the world. It
+is drawn and counted (``self_count``, ``self_contact``) and part of each link's ``link_wrench`` (what the link
+feels), but it is kept out of what the controller senses (``external_wrench``, ``tau``): a controller that
+collocates it as an external wrench and compensates it (23e) pushes the links into each other, harder the
+harder they press. Its generalized force ``tau_self`` = J₂ᵀf − J₁ᵀf is still a force on the robot's
+coordinates, so the energy balance takes it (the engine adds it to the true τ^ext): its power
+q̇ᵀτ_self = f·(v₂ − v₁) is the pair's relative work, zero for a rigid contact that does not slide and ≤ 0
+(dissipated) in MuJoCo's soft contact, so it puts no net energy in from outside.
 """
 
 from __future__ import annotations
@@ -37,14 +47,20 @@ class Contacts:
     r"""The robot's contacts during one step.
 
     Attributes:
-        count: Contacts with the robot on one side at least.
+        count: Contacts with the robot on one side at least (self-contacts included).
         link_wrench: (b, 6) per robot link (``ContactReader.links``): force [N] and torque about the link
-            origin [N m], world axes.
-        tau: (n,) their generalized force in Pinocchio order [N m or N].
+            origin [N m], world axes, of all its contacts (self-contacts included).
+        tau: (n,) the generalized force of the contacts with the world (self-contacts excluded), Pinocchio
+            order [N m or N].
         points: (MAX_CONTACTS, 3) world points of the first contacts [m] (zeros beyond ``count``).
         forces: (MAX_CONTACTS, 3) the force on the robot's side there [N] (robot–robot: on geom 2's link).
         max_force: The largest ‖f‖ of one contact [N].
         normal_force: Σ of the contacts' normal forces f_n [N].
+        self_count: Of ``count``, the self-contacts (both sides the robot's links).
+        self_contact: (MAX_CONTACTS,) 1.0 where the drawn contact is a self-contact, else 0.0.
+        external_wrench: (b, 6) as ``link_wrench``, of the contacts with the world only (what is sensed).
+        tau_self: (n,) the self-contacts' generalized force Σ (J₂ᵀ f − J₁ᵀ f) [N m or N] (internal: not
+            sensed; in the energy balance).
     """
 
     count: int
@@ -54,6 +70,10 @@ class Contacts:
     forces: np.ndarray
     max_force: float
     normal_force: float
+    self_count: int
+    self_contact: np.ndarray
+    external_wrench: np.ndarray
+    tau_self: np.ndarray
 
 
 class ContactReader:
@@ -71,12 +91,25 @@ class ContactReader:
         self._slot = {int(b): k for k, b in enumerate(self.body_ids)}
         self._f6 = np.zeros(6)
         self._qfrc = np.zeros(m.nv)
+        self._qfrc_self = np.zeros(m.nv)
         self.none = self._empty()
 
     def _empty(self) -> Contacts:
-        n = len(self.world.v_mj)
+        n, b = len(self.world.v_mj), len(self.body_ids)
         z = np.zeros((MAX_CONTACTS, 3))
-        return Contacts(0, np.zeros((len(self.body_ids), 6)), np.zeros(n), z, z.copy(), 0.0, 0.0)
+        return Contacts(
+            0,
+            np.zeros((b, 6)),
+            np.zeros(n),
+            z,
+            z.copy(),
+            0.0,
+            0.0,
+            0,
+            np.zeros(MAX_CONTACTS),
+            np.zeros((b, 6)),
+            np.zeros(n),
+        )
 
     def read(self) -> Contacts:
         """The contacts of the step just taken (a fresh record; :attr:`none`, shared, when there are none)."""
@@ -85,8 +118,8 @@ class ContactReader:
             return self.none
         slot = self._slot
         out = None
-        qfrc, f6 = self._qfrc, self._f6
-        count, fmax, fnormal = 0, 0.0, 0.0
+        qfrc, qfrc_self, f6 = self._qfrc, self._qfrc_self, self._f6
+        count, fmax, fnormal, nself = 0, 0.0, 0.0, 0
         for i in range(d.ncon):
             c = d.contact[i]
             if c.exclude != 0 or c.efc_address < 0:  # excluded or not active in the solver
@@ -98,6 +131,8 @@ class ContactReader:
             if out is None:
                 out = self._empty()
                 qfrc[:] = 0.0
+                qfrc_self[:] = 0.0
+            internal = s1 is not None and s2 is not None  # a self-contact: sensed by no one (module docstring)
             mujoco.mj_contactForce(m, d, i, f6)
             frame = c.frame.reshape(3, 3)
             f = frame.T @ f6[:3]  # on body 2
@@ -108,28 +143,37 @@ class ContactReader:
                     continue
                 fs, ts = sign * f, sign * tc
                 r = p - d.xpos[b]
-                row = out.link_wrench[s]
-                row[:3] += fs
-                row[3] += r[1] * fs[2] - r[2] * fs[1] + ts[0]  # (p − o) × f, written out: np.cross costs ~10 µs
-                row[4] += r[2] * fs[0] - r[0] * fs[2] + ts[1]
-                row[5] += r[0] * fs[1] - r[1] * fs[0] + ts[2]
-                mujoco.mj_applyFT(m, d, fs, ts, p, b, qfrc)
+                w = (  # (p − o) × f + τ_c, written out: np.cross costs ~10 µs
+                    fs[0], fs[1], fs[2],
+                    r[1] * fs[2] - r[2] * fs[1] + ts[0],
+                    r[2] * fs[0] - r[0] * fs[2] + ts[1],
+                    r[0] * fs[1] - r[1] * fs[0] + ts[2],
+                )  # fmt: skip
+                out.link_wrench[s] += w
+                if not internal:
+                    out.external_wrench[s] += w
+                mujoco.mj_applyFT(m, d, fs, ts, p, b, qfrc_self if internal else qfrc)
             if count < MAX_CONTACTS:
                 out.points[count] = p
                 out.forces[count] = f if s2 is not None else -f
+                out.self_contact[count] = float(internal)
+            nself += internal
             count += 1
             fmax = max(fmax, float(np.linalg.norm(f)))
             fnormal += float(f6[0])
         if out is None:
             return self.none
-        out.count, out.max_force, out.normal_force = count, fmax, fnormal
+        out.count, out.max_force, out.normal_force, out.self_count = count, fmax, fnormal, nself
         out.tau = qfrc[self.world.v_mj].copy()
+        if nself:
+            out.tau_self = qfrc_self[self.world.v_mj].copy()
         return out
 
 
 class ContactSensor:
-    r"""The contacts as the controller senses them: each link's contact wrench and their τ^ext through a
-    first-order low-pass of time constant ``time_constant`` [s], as a force–torque sensor's filter:
+    r"""The contacts as the controller senses them: each link's wrench of its contacts with the world and their
+    τ^ext (self-contacts are internal, not sensed: see the module) through a first-order low-pass of time
+    constant ``time_constant`` [s], as a force–torque sensor's filter:
 
       s_{k+1} = s_k + α (c_k − s_k),   α = dt / (T + dt)
 
@@ -160,13 +204,14 @@ class ContactSensor:
         self.active = False
 
     def update(self, contacts: Contacts) -> None:
-        """Filter in the contacts of the step just taken."""
-        if not contacts.count and not self.active:
+        """Filter in the contacts of the step just taken (those with the world)."""
+        external = contacts.count - contacts.self_count
+        if not external and not self.active:
             return
         a = self.alpha
         self.tau += a * (contacts.tau - self.tau)
-        self.wrench += a * (contacts.link_wrench - self.wrench)
-        if not contacts.count and np.abs(self.wrench).max() < 1e-9:  # decayed: exactly zero again
+        self.wrench += a * (contacts.external_wrench - self.wrench)
+        if not external and np.abs(self.wrench).max() < 1e-9:  # decayed: exactly zero again
             self.reset()
         else:
             self.active = True

@@ -358,8 +358,11 @@ class Engine:
         self.t = self.world.time
         self.contacts = contacts = self.contact_reader.read()
         self.contact_sensor.update(contacts)
-        if contacts.count:  # the true τ^ext of this step: the wrenches' and the contacts'
+        if contacts.count:  # the true τ^ext of this step: the wrenches' and the contacts' (with the world, and the
+            # self-contacts' pair forces: not sensed, but forces on q; their power is the pair's own work, ≤ 0)
             tau_ext = tau_ext + contacts.tau
+            if contacts.self_count:
+                tau_ext = tau_ext + contacts.tau_self
         self.energy.update(t, dq, tau_ext)
         applied = self.world.applied_torque()  # the motors' τ, clipped to their efforts
         self.limit_monitor.update(q, dq, tau)

@@ -15,11 +15,20 @@ import viser
 from srwbc_viz.scenario.objects import WorldObject
 from srwbc_viz.viz.scene import rotmat_to_wxyz
 
-__all__ = ["CONTACT_BASE", "CONTACT_COLOR", "CONTACT_SCALE", "WorldView", "object_mesh", "scenario_objects"]
+__all__ = [
+    "CONTACT_BASE",
+    "CONTACT_COLOR",
+    "CONTACT_SCALE",
+    "SELF_CONTACT_COLOR",
+    "WorldView",
+    "object_mesh",
+    "scenario_objects",
+]
 
 CONTACT_SCALE = 0.004  # [m/N] arrow length per newton of contact force, beyond CONTACT_BASE
 CONTACT_BASE = 0.12  # [m] every arrow's least length: it must come out of the object that pushes (a table top)
 CONTACT_COLOR = (40, 170, 90)
+SELF_CONTACT_COLOR = (170, 60, 200)  # a self-contact's arrows (two of the robot's links): internal, not sensed
 MIN_DRAWN_FORCE = 0.05  # [N] a contact with less force is counted, not drawn
 
 
@@ -106,7 +115,8 @@ class WorldView:
         points, forces = frame["contact_points"][:count], frame["contact_forces"][:count]
         keep = np.linalg.norm(forces, axis=1) >= MIN_DRAWN_FORCE if count else np.zeros(0, dtype=bool)
         drawn = int(keep.sum()) if show_contacts else 0
-        key = np.concatenate([[drawn], points[keep].ravel(), forces[keep].ravel()]) if drawn else np.zeros(1)
+        internal = frame["contact_self"][:count][keep] > 0.5 if "contact_self" in names else np.zeros(drawn, dtype=bool)
+        key = np.concatenate([[drawn], points[keep].ravel(), forces[keep].ravel(), internal]) if drawn else np.zeros(1)
         if self._last_key is not None and key.shape == self._last_key.shape and np.allclose(key, self._last_key):
             return
         self._last_key = key
@@ -116,7 +126,9 @@ class WorldView:
             # (an arrow starting at the point would run inside the link it pushes, a hand pressed down: hidden)
             norm = np.linalg.norm(f, axis=1, keepdims=True)
             self._arrows.points = np.stack([p - (CONTACT_BASE + CONTACT_SCALE * norm) * f / norm, p], axis=1)
-            self._arrows.colors = np.tile(np.array(CONTACT_COLOR, dtype=np.uint8), (drawn, 1))
+            colors = np.tile(np.array(CONTACT_COLOR, dtype=np.uint8), (drawn, 1))
+            colors[internal] = SELF_CONTACT_COLOR  # a self-contact: the robot's links on each other (not sensed)
+            self._arrows.colors = colors
             self._arrows.visible = True
         elif self.arrow_count:
             self._arrows.visible = False

@@ -2,9 +2,14 @@ r"""Contact quantities (:mod:`srwbc_viz.sim.contact`): how many contacts the rob
 on each of its links, the largest contact force, the contact points and forces drawn in the 3D view, and the
 free objects' poses.
 
-In log.npz: ``contact_count`` (T), ``contact_wrench`` (T, b, 6: force [N] and torque about the link origin
-[N m], world axes, per link of ``contact_links``), ``contact_max_force`` (T) and ``contact_normal_force`` (T);
-in metrics.json ``max_contact_count``, ``max_contact_max_force``.
+Self-contacts (two links of the robot touching) are counted, drawn and in ``contact_wrench``, labelled by
+``contact_self_count`` and ``contact_self`` (they are internal: the controller does not sense them, see
+:mod:`srwbc_viz.sim.contact`).
+
+In log.npz: ``contact_count`` (T), ``contact_self_count`` (T), ``contact_wrench`` (T, b, 6: force [N] and torque
+about the link origin [N m], world axes, per link of ``contact_links``), ``contact_max_force`` (T) and
+``contact_normal_force`` (T);
+in metrics.json ``max_contact_count``, ``max_contact_self_count``, ``max_contact_max_force``.
 """
 
 from __future__ import annotations
@@ -44,6 +49,16 @@ declare(
     legend="contacts",
     source=_contacts(lambda c: c.count),
     doc="contacts with the robot on at least one side during the step",
+)
+declare(
+    "contact_self_count",
+    dtype="i8",
+    log="contact_self_count",
+    metrics=("max",),
+    plot="Contact",
+    legend="self-contacts",
+    source=_contacts(lambda c: c.self_count),
+    doc="of contact_count, the self-contacts (two of the robot's links; internal, not sensed by the controller)",
 )
 declare(
     "contact_max_force",
@@ -100,6 +115,12 @@ declare(
     unit="N",
     source=_contacts(lambda c: c.forces),
     doc="the contact force on the robot at each of contact_points, world axes [N]",
+)
+declare(
+    "contact_self",
+    shape=(MAX_CONTACTS,),
+    source=_contacts(lambda c: c.self_contact),
+    doc="1 where the contact at contact_points is a self-contact (two of the robot's links), else 0",
 )
 declare(
     "object_pose",
