@@ -3,6 +3,7 @@ motors' force ranges; robot.toml switches and overrides them; contradictions are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -240,3 +241,39 @@ def test_the_log_has_the_commanded_torque_beside_the_applied_one(tmp_path):
     assert np.array_equal(applied[inside], commanded[inside])  # unclipped: exactly what was commanded
     saved = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert max(saved["max_effort_ratio"]) == pytest.approx(float(np.max(np.abs(commanded) / effort)))
+
+
+def test_the_controllers_bands_sit_inside_robot_toml_ranges_and_check_prints_them(tmp_path, capsys):
+    """robot.toml narrows left_arm_2's range to [1.0, 1.7] (URDF [−2, 2]): the Pinocchio model the controller is
+    built on carries it, so the joint-limit level's bands lie inside the narrowed range, where MuJoCo's stop is;
+    an effort override reaches the model's effortLimit too; `srwbc-viz check` prints the narrowed range."""
+    from srwbc_viz.cli import main
+    from srwbc_viz.config import load_controller
+    from srwbc_viz.control import Controller
+
+    robot = _robot(tmp_path, override='"left_arm_2" = { lower = 1.0, upper = 1.7, effort = 90.0 }\n')
+    k = robot.index("left_arm_2")
+    pm = robot.pin_model
+    assert (pm.lowerPositionLimit[k], pm.upperPositionLimit[k], pm.effortLimit[k]) == (1.0, 1.7, 90.0)
+    world = World(robot)
+    assert tuple(world.model.jnt_range[world.model.joint("left_arm_2").id]) == (1.0, 1.7)  # the stop
+    cfg = load_controller(robot=robot.config)
+    tasks = tuple(t for t in cfg.tasks if t.kind == "joint_limits" or not t.kind_class.needs_geometry)
+    ctrl = Controller.from_config(pm, dataclasses.replace(cfg, tasks=tasks))
+    task = next(t for t in ctrl.tasks if t.kind == "joint_limits")
+    j = task.joints.index("left_arm_2")
+    band = task.band_ratio * 0.7  # of the narrowed span
+    assert task.band[j] == pytest.approx(band)
+    assert 1.0 < task.lower_edge[j] < task.upper_edge[j] < 1.7
+    assert task.lower_edge[j] - task.band[j] == pytest.approx(1.0) and task.upper_edge[j] + task.band[j] == 1.7
+    untouched = task.joints.index("left_arm_4")
+    assert task.lower_edge[untouched] - task.band[untouched] == pytest.approx(-2.0)  # the URDF's, as before
+    scenario = tmp_path / "narrowed.toml"
+    scenario.write_text(
+        '[scenario]\nname = "narrowed"\ndescription = "a narrowed range"\nduration = 1.0\n'
+        f'robot = "{tmp_path / "robot.toml"}"\ncontroller = "{STATIC_CONFIG / "controller.toml"}"\n'
+    )
+    main(["check", str(scenario)])
+    out = capsys.readouterr().out
+    line = f"left_arm_2 1 … 1.7 (URDF -2 … 2), bands {band:.3g} wide: free {1 + band:.4g} … {1.7 - band:.4g}"
+    assert f"joint-limit level 'joint_limits': ranges from robot.toml: {line}" in out, out

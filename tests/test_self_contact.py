@@ -86,7 +86,7 @@ def test_panda_without_the_self_collision_level_touches_itself_unsensed_and_stay
     controller.write_text(without_self_collision((panda / "controller.toml").read_text()))
     assert 'kind = "self_collision"' not in controller.read_text()
     body = f'[[reference.target]]\nt = 1.5\ntask = "panda_hand_tcp_position"\nposition = {list(PANDA_TARGET)}\n'
-    engine, rows = _run(_scenario(tmp_path, panda / "robot.toml", controller, body, 3.0), 3000)
+    _engine, rows = _run(_scenario(tmp_path, panda / "robot.toml", controller, body, 3.0), 3000)
     nself, nworld, sensed, fmax, cancel, work = rows.T
     touching = nself > 0
     print(f"Panda self-contact: {int(touching.sum())} steps, max force {fmax.max():.1f} N, work {work.sum():.4f} J")

@@ -92,7 +92,7 @@ def check_scenario(scenario) -> CheckReport:
         model.pin_model, scenario.controller, geometry=controller_geometry(model, scenario.controller.tasks)
     )
     dec = ctrl.decompose_at(q)
-    _check_bands(report, ctrl, q)
+    _check_bands(report, ctrl, q, d.limits)
     say(f"{'task':28s} {'reflected at home':>20s} {'limit':>12s}")
     for i, task in enumerate(ctrl.tasks):
         if task.kind == "joint_limits":
@@ -135,12 +135,25 @@ def check_scenario(scenario) -> CheckReport:
     return report
 
 
-def _check_bands(report: CheckReport, ctrl, q: np.ndarray) -> None:
-    """Each joint-limit level: the joints inside their band at home (depth and band [rad or m]); a level whose
-    rows act at home pushes those joints out of their bands at the start (a warning)."""
+def _check_bands(report: CheckReport, ctrl, q: np.ndarray, urdf_ranges) -> None:
+    """Each joint-limit level: the ranges robot.toml sets apart from the URDF's (``urdf_ranges``: name → (lower,
+    upper)) with the bands the level builds inside them, and the joints inside their band at home (depth and band
+    [rad or m]); a level whose rows act at home pushes those joints out of their bands at the start (a warning)."""
     for task in ctrl.tasks:
         if task.kind != "joint_limits":
             continue
+        changed = []
+        for k, j in enumerate(task.joints):
+            i = ctrl.model.joints[ctrl.model.getJointId(j)].idx_q
+            lo, hi = float(ctrl.model.lowerPositionLimit[i]), float(ctrl.model.upperPositionLimit[i])
+            if task.finite[k] and j in urdf_ranges and (lo, hi) != tuple(urdf_ranges[j]):
+                u_lo, u_hi = urdf_ranges[j]
+                changed.append(
+                    f"{j} {lo:.4g} … {hi:.4g} (URDF {u_lo:.4g} … {u_hi:.4g}), bands {task.band[k]:.3g} wide: free "
+                    f"{task.lower_edge[k]:.4g} … {task.upper_edge[k]:.4g}"
+                )
+        if changed:
+            report.lines.append(f"joint-limit level {task.name!r}: ranges from robot.toml: " + "; ".join(changed))
         depth, side = task.depth(q)
         inside = [k for k in range(task.dim) if depth[k] > 0.0]
         head = f"joint-limit level {task.name!r}: {int(task.finite.sum())} joints with bands"

@@ -6,6 +6,7 @@ never edited): the same links, joints, locks, base and mimic couplings everywher
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +54,7 @@ class RobotModel:
         self._idx = {name: model.joints[model.getJointId(name)].idx_v for name in self.joint_names}
         for name, value in config.armature.items():
             model.armature[self._idx[name]] = value
+        self._carry_limits()
         self.q_home = self.q_from(config.home)
         if config.collision.enabled:  # a bad collision mesh fails here, when the robot is loaded
             from srwbc_viz.robot.collision import collision_shapes
@@ -67,6 +69,28 @@ class RobotModel:
                     f"joint {name!r} moves no mass (the links "
                     "below it have no <inertial>): give it an armature, or lock it (lock = [...])",
                 )
+
+    def _carry_limits(self) -> None:
+        """The Pinocchio model's ranges, velocity and effort limits are robot.toml's (``[robot.joint_limits]``
+        with its overrides, :mod:`srwbc_viz.robot.limits`), not the URDF's: the controller's limit levels and
+        torque limits read them from the model (``lowerPositionLimit``, ...), so its bands sit where the
+        simulation's stops are. A range whose stop is switched off (``position = false``) keeps its numbers
+        (the controller still avoids it); a velocity or effort not given (0) keeps the URDF's, and so does the
+        unbounded range of a continuous joint."""
+        limits, model = self.config.joint_limits, self.pin_model
+        if limits is None:
+            return
+        for name in self.joint_names:
+            lim = limits.joints.get(name)
+            if lim is None:
+                continue
+            k = self._idx[name]  # (nq = nv: idx_q = idx_v)
+            if math.isfinite(lim.lower) and math.isfinite(lim.upper):  # (continuous: Pinocchio's ±1e6 kept)
+                model.lowerPositionLimit[k], model.upperPositionLimit[k] = lim.lower, lim.upper
+            if lim.velocity > 0.0:
+                model.velocityLimit[k] = lim.velocity
+            if lim.effort > 0.0:
+                model.effortLimit[k] = lim.effort
 
     @classmethod
     def load(cls, path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotModel:
