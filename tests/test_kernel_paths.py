@@ -229,15 +229,15 @@ def test_warm_paths_survive_switches_resets_and_repeated_calls(make_controller, 
         if bench.example_robot_data_dir() is None:
             pytest.skip("example-robot-data is not installed")
         ctrl, q_home = bench.scaling_controller(next(r for r in bench.SCALING_ROBOTS if r.name == "tiago_hands"))
-        # (init's hierarchy without its self-collision level: its rows in a step differ from decompose_at's at
-        # the same state by ~1e-2 in σ -- they keep the step's pair measurements -- while this test is about the
-        # kernels' warm paths on identical rows; README "Known limitations")
-        specs = [t.spec for t in ctrl.tasks if t.kind != "self_collision"]
-        ctrl = Controller(ctrl.model, specs, ctrl.params)
+        # (init's hierarchy with its self-collision level: decompose_at evaluates it from the step's own pair
+        # measurements, row order and M⁻¹, so its rows are the step's at the same state)
+        assert any(t.kind == "self_collision" for t in ctrl.tasks)
     else:
         ctrl = make_controller()
     rng = np.random.default_rng(11)
     names = ctrl.task_names
+    collision = [i for i, t in enumerate(ctrl.tasks) if t.kind == "self_collision"]
+    compared_rows = 0  # self-collision rows compared with decompose_at's
     for k, (t, q, dq) in enumerate(moving_trajectory(q_home, 900)):
         if k % 150 == 0:
             ctrl.set_transition(MODES[(k // 150) % 3])
@@ -254,3 +254,6 @@ def test_warm_paths_survive_switches_resets_and_repeated_calls(make_controller, 
         if k % 9 == 0:
             cold = ctrl.decompose_at(q)
             assert_same_decomposition(d, cold.sig, cold.act, cold.rank, cold.Jsharp_all)
+            compared_rows += sum(int(d.rank[i]) for i in collision)
+    if levels == "tiago":  # (the comparison covers the level's rows: pairs come into their band on the way)
+        assert compared_rows > 0

@@ -81,6 +81,7 @@ class Controller:
                 t.use_geometry(geometry)
         self.dyn = RobotDynamics(model, h.frames)
         self._aux = RobotDynamics(model, h.frames)  # for decompositions and references at other states
+        self._followers = [t for t in h.tasks if type(t).follow is not Task.follow]  # (decompose_at)
         h.bind(model, {f: k for k, f in enumerate(h.frames)})
         if self.params.null_space_compliance and not h.ends_with_full_posture:
             raise InvalidTask("null-space compliance (30) needs an n-DOF posture task on the lowest level")
@@ -539,6 +540,8 @@ class Controller:
         aux.update_position(q)
         if dq is not None:
             aux.dq = np.asarray(dq, dtype=float)
+        for task in self._followers:  # rows with a history (the self-collision level): from the step's own
+            task.follow(aux, self.dyn)
         self._python_rows(aux, ws, with_dot=False)
         ws.delta[:] = self.workspace.delta
         ws.width[:] = self.workspace.width

@@ -365,6 +365,11 @@ class Task:
     def use_geometry(self, geometry) -> None:
         """Receive the robot's collision geometry (kinds with ``needs_geometry``)."""
 
+    def follow(self, dyn, source) -> None:
+        """From now on evaluate at ``dyn`` from a copy of what this task remembers of its evaluations at ``source``
+        (``Controller.decompose_at``: the rows the step's own history gives at a state). Only kinds whose rows
+        depend on their history do anything (the self-collision level's pair measurements, row order and M⁻¹)."""
+
     def step_report(self, dyn):
         """What the level reports of the step just computed with ``dyn`` (in ``StepDiagnostics.reports``), or
         None (most kinds: their level's diagnostics say it all)."""

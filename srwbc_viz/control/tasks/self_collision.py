@@ -130,7 +130,16 @@ class _State:
         self.weight = np.zeros(rows)
         self.Minv = None  # M⁻¹ for the rows' normalisation, at q_minv
         self.q_minv = np.zeros(n)
+        self.q_last: np.ndarray | None = None  # the q of the last evaluation (J, x, weight, report are its)
         self.report: CollisionReport | None = None
+
+    def copy_from(self, other: _State) -> None:
+        """Become a copy of ``other`` (its arrays copied; M⁻¹ is replaced, never written, so it is shared)."""
+        for name in ("q0", "d0", "pa", "pb", "normal", "slot", "due", "J", "x", "weight", "q_minv"):
+            getattr(self, name)[...] = getattr(other, name)
+        self.idle, self.Minv, self.report = other.idle, other.Minv, other.report
+        self.q_last = None if other.q_last is None else other.q_last.copy()
+        self.key = -1  # evaluated again at the next update (at q_last: as it is)
 
 
 class SelfCollisionTask(Task):
@@ -343,6 +352,9 @@ class SelfCollisionTask(Task):
         count = due_pairs(self.W, st.d0, st.q0, q, self.radius, st.due)
         if count == 0 and st.idle:  # far from contact: the rows stay 0 (the common case, ~1 µs)
             return st
+        if st.q_last is not None and np.array_equal(q, st.q_last):  # evaluated at this q already (a step's state
+            return st  # followed by decompose_at at the step's q): measuring again would give these rows
+        st.q_last = q.copy()
         due = st.due[:count]
         model, data, gm, gd = self.model, self.data, self.geometry, self.gdata
         if count:
@@ -387,6 +399,22 @@ class SelfCollisionTask(Task):
             return pin.computeMinverse(model, data, q).copy()
         M = pin.crba(model, data, q)
         return np.linalg.inv(np.triu(M) + np.triu(M, 1).T)
+
+    def follow(self, dyn, source) -> None:
+        """Evaluate at ``dyn`` from a copy of the state of ``source`` (the controller's step): its pairs' last
+        measurements, rows' pairs and M⁻¹ of the normalisation c. Both depend on the path that led to q (a row
+        keeps its pair while it is inside the band; M⁻¹ is refreshed after ``minv_refresh``), so a state of its
+        own (as ``decompose_at`` had) gives the same rows in another order and with c from M⁻¹ at another q:
+        ~1 % in σ on TIAGo. With the copy, the rows at the step's q are the step's; elsewhere, what the next step
+        would measure from there. Without a step yet: a fresh state (the rows are a function of q alone)."""
+        src = self._states.get(source)
+        if src is None:
+            self._states.pop(dyn, None)
+            return
+        st = self._states.get(dyn)
+        if st is None:
+            st = self._states[dyn] = _State(self.npairs, self._n, self.dim)
+        st.copy_from(src)
 
     def distances(self, q) -> np.ndarray:
         """Every pair's distance at q [m] (all measured; for checks and tests)."""
