@@ -244,8 +244,7 @@ def test_panda_awkward_target_stays_off_the_stops_with_the_level_and_reaches_the
     # the joint-limit level and the torque limits, as init writes them, on a Panda without collision geometry and
     # without init's self-collision level (as before issue 21's collisions): with them, the target close to the
     # base ends with joint4 6 mrad past its stop (the self-collision level pushing the hand from the base while the
-    # torques saturate), and with MuJoCo's collisions but no self-collision level the hand's contact with the base
-    # diverges (joint7 past 25 rad/s): open problems, README "Known limitations"
+    # torques saturate): an open problem, README "Known limitations" (self-contacts: tests/test_self_contact.py)
     on = folder / "controller_no_self_collision.toml"
     on.write_text(without_self_collision((folder / "controller.toml").read_text()))
     robot = folder / "robot_no_collision.toml"

@@ -38,13 +38,23 @@ def _scenario(folder: Path, robot: Path, controller: Path, body: str, duration: 
 def _run(path: Path, steps: int):
     """Step the scenario; per step: (self-contacts, contacts with the world, whether the sensor senses anything,
     max ‖f‖ of a contact, Σ over the self-contacts' links of their force (the pair's forces cancel) [N],
-    q̇ᵀτ_self dt [J]). Returns (engine, those as arrays)."""
+    q̇ᵀτ_self dt [J], the deepest penetration of a self-contact [m]). Returns (engine, those as arrays)."""
     engine = Engine(load_scenario(path))
+    m, d = engine.world.model, engine.world.data
+    robot = {int(b) for b in engine.world.robot_bodies}
     rows = []
     for _ in range(steps):
         record = engine.step()
         assert not engine.diverged, engine.diverged
         c = record.contacts
+        depth = max(
+            [
+                -k.dist
+                for k in d.contact[: d.ncon]
+                if {int(m.geom_bodyid[k.geom1]), int(m.geom_bodyid[k.geom2])} <= robot
+            ]
+            + [0.0]
+        )
         internal = c.link_wrench - c.external_wrench
         _q, dq = engine.world.state()
         rows.append(
@@ -55,6 +65,7 @@ def _run(path: Path, steps: int):
                 c.max_force,
                 float(np.abs(internal[:, :3].sum(axis=0)).max()),
                 engine.dt * float(dq @ c.tau_self),
+                depth,
             )
         )
     return engine, np.array(rows)
@@ -80,20 +91,24 @@ def test_panda_without_the_self_collision_level_touches_itself_unsensed_and_stay
     """Panda with MuJoCo's collisions on and init's hierarchy without its self-collision level, the hand sent
     behind the shoulder: the hand touches links 1 and 2 (self-contacts only), the run does not diverge, the
     controller senses nothing (its contact sensor stays off: before, it collocated the pair as external wrenches
-    and compensated them, pressing the links together harder), the pair's forces cancel, and its work on the
-    robot is ≤ 0 (no energy put in: the soft contact dissipates)."""
+    and compensated them, pressing the links 33 mm into each other, now 18.5 mm), the pair's forces cancel, and
+    its work on the robot is ≤ 0 (no energy put in: the soft contact dissipates)."""
     controller = tmp_path / "controller.toml"
     controller.write_text(without_self_collision((panda / "controller.toml").read_text()))
     assert 'kind = "self_collision"' not in controller.read_text()
     body = f'[[reference.target]]\nt = 1.5\ntask = "panda_hand_tcp_position"\nposition = {list(PANDA_TARGET)}\n'
     _engine, rows = _run(_scenario(tmp_path, panda / "robot.toml", controller, body, 3.0), 3000)
-    nself, nworld, sensed, fmax, cancel, work = rows.T
+    nself, nworld, sensed, fmax, cancel, work, depth = rows.T
     touching = nself > 0
-    print(f"Panda self-contact: {int(touching.sum())} steps, max force {fmax.max():.1f} N, work {work.sum():.4f} J")
+    print(
+        f"Panda self-contact: {int(touching.sum())} steps, max force {fmax.max():.1f} N, work {work.sum():.4f} J, "
+        f"deepest {depth.max() * 1e3:.1f} mm"
+    )
     assert touching.sum() > 500, "the hand should touch the shoulder"
     assert not nworld.any() and not sensed.any(), "a self-contact must not be sensed as an external wrench"
     assert cancel.max() < 1e-9 * max(1.0, fmax.max())
     assert work.sum() < 0.0
+    assert depth.max() < 0.025  # (MuJoCo's soft contact of two hulls pressed by the hand's task: 18.5 mm; 33 sensed)
 
 
 def _hands_midpoint_body(robot: RobotModel) -> str:

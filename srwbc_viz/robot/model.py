@@ -75,7 +75,8 @@ class RobotModel:
         with its overrides, :mod:`srwbc_viz.robot.limits`), not the URDF's: the controller's limit levels and
         torque limits read them from the model (``lowerPositionLimit``, ...), so its bands sit where the
         simulation's stops are. A range whose stop is switched off (``position = false``) keeps its numbers
-        (the controller still avoids it); a velocity or effort not given (0) keeps the URDF's, and so does the
+        (the controller still avoids it), an effort switched off (``effort = false``) is inf (unlimited, as the
+        engine's torque limits take it); a velocity or effort not given (0) keeps the URDF's, and so does the
         unbounded range of a continuous joint."""
         limits, model = self.config.joint_limits, self.pin_model
         if limits is None:
@@ -89,7 +90,9 @@ class RobotModel:
                 model.lowerPositionLimit[k], model.upperPositionLimit[k] = lim.lower, lim.upper
             if lim.velocity > 0.0:
                 model.velocityLimit[k] = lim.velocity
-            if lim.effort > 0.0:
+            if not lim.effort_on:  # (as the engine gives the controller: an unlimited motor)
+                model.effortLimit[k] = np.inf
+            elif lim.effort > 0.0:
                 model.effortLimit[k] = lim.effort
 
     @classmethod
