@@ -175,3 +175,55 @@ def test_a_joint_driven_toward_its_velocity_limit_stays_below_it(robot, controll
     assert out
     assert without > 1.3 * vmax
     assert with_band < vmax
+
+
+def test_inside_a_band_the_torque_rate_is_the_posture_giving_up_the_limit_rows_direction(
+    shipped_controller_config, robot
+):
+    """Where ‖dτ/dt‖ peaks inside a band (issue 22's spikes, diagnosed): right_arm_4 swept into 80 % of its
+    band and out (0.5 s, up to 1.6 rad/s, every task holding home, the shipped levels and torque limits). The
+    peak is not at the band's edge, nor in the limit level's own torque, nor in μ: it is the posture level
+    giving up the direction the limit row takes. Below the fading row Pᵢ₋₁ = I − a v vᵀ − …, so the posture's
+    singular value along that direction is ≈ (1 − a) σ₀ (σ₀ ≈ 2, without the row), and it crosses the posture's
+    own activation band [δ − h, δ] = [0.19, 0.32] while a goes through a slice of h/σ₀ ≈ 6 % of its fade:
+    (17) of the lower level, driven through (18b) by the upper one's fade, ~16 × faster than the upper fade."""
+    cfg = shipped_controller_config
+    cfg = dataclasses.replace(cfg, tasks=tuple(t for t in cfg.tasks if not t.kind_class.needs_geometry))
+    ctrl = Controller.from_config(robot.pin_model, cfg)
+    jl = ctrl.task(0)
+    row, k = list(jl.joints).index("right_arm_4"), robot.index("right_arm_4")
+    post = slice(ctrl.offsets[-2], ctrl.offsets[-1])
+    q0 = robot.q_home.copy()
+    ctrl.step(q0, np.zeros(robot.n), 0.0)
+    lo, hi = jl.upper_edge[row] - 0.1, jl.upper_edge[row] + 0.8 * jl.band[row]
+    dt, T = 1e-3, 0.5
+    prev, prev_lvl, rows = None, None, []
+    for step in range(1, int(T / dt) + 1):
+        t = step * dt
+        q, dq = q0.copy(), np.zeros(robot.n)
+        q[k] = lo + (hi - lo) * (0.5 - 0.5 * np.cos(2 * np.pi * t / T))
+        dq[k] = (hi - lo) * np.pi / T * np.sin(2 * np.pi * t / T)
+        tau, d = ctrl.step(q, dq, t)
+        lvl = ctrl.workspace.tau_lvl.copy()
+        if prev is not None:
+            a_post = ctrl.workspace.act[post]
+            rows.append(
+                (
+                    float(np.linalg.norm(tau - prev)) / dt,
+                    float(np.linalg.norm(lvl[-1] - prev_lvl[-1])) / dt,
+                    float(d.activation[: ctrl.offsets[1]].max()),
+                    bool(np.any((a_post > 0.0) & (a_post < 1.0))),
+                )
+            )
+        prev, prev_lvl = tau, lvl
+    rate = np.array([r[0] for r in rows])
+    i = int(np.argmax(rate))
+    peak, posture_part, a_lim, posture_fading = rows[i]
+    edge = max(r[0] for r in rows if r[2] < 0.05)  # at the band's edge: the row not yet (or no longer) active
+    print(
+        f"right_arm_4 into its band in 0.25 s: max |dtau/dt| {peak:.0f} N m/s (posture level's part {posture_part:.0f})"
+        f" at a = {a_lim:.3f} of the limit row; at the band's edge {edge:.0f} N m/s"
+    )
+    assert posture_fading and 0.8 < a_lim < 0.95  # the posture fading its direction, late in the row's fade
+    assert posture_part > 0.8 * peak  # the posture level's torque is what changes
+    assert edge < 0.2 * peak  # not the band's edge

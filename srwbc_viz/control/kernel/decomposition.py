@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from srwbc_viz.control.kernel.jit import jit
+from srwbc_viz.control.kernel.limit_rows import KIND_JOINT_LIMITS
 from srwbc_viz.control.kernel.linalg import cholesky, lower_inverse, range_basis, svd_rows
 from srwbc_viz.control.transitions import code_of
 
@@ -226,6 +227,65 @@ def _level_of(off, a) -> int:
 
 
 @jit
+def _sparse_level(J, Jh0, VT, act, live, nl, o, m, rows, X, RT, sv, dots, UT, sig) -> int:
+    r"""The SVD (8) of a level most of whose rows are zero (a joint-limit level: a row only for each joint in
+    its band), on its nonzero rows alone; returns the rank p and writes sig, UT (the level's block) and VT.
+
+    A zero row of Jᵢ is a zero row of Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, so with the k nonzero rows R: Ĵᵢ[R] = Ũ Σ Vᵀ gives
+    the level's σ and V, and Uᵢ is Ũ with zeros in the other rows (what the SVD of all mᵢ rows gives, up to the
+    signs of its vectors). k rows (Ĵ⁰ Pᵢ₋₁ in factored form, as a small level) cost a Jacobi SVD of k rows
+    instead of mᵢ: the rows' count is the number of joints in a band, not of joints watched. Cold-started
+    (the set of rows changes as joints enter and leave; k is small)."""
+    n = J.shape[1]
+    k = 0
+    for a in range(o, o + m):
+        for c in range(n):
+            if J[a, c] != 0.0:
+                rows[k] = a
+                k += 1
+                break
+    for a in range(o, o + m):
+        for b in range(o, o + m):
+            UT[a, b] = 0.0
+    scale = 0.0  # (the level's largest row of Ĵ⁰ᵢ: the rank's scale, as in decompose)
+    for j in range(k):
+        a = rows[j]
+        acc = 0.0
+        for c in range(n):
+            X[j, c] = Jh0[a, c]
+            acc += Jh0[a, c] * Jh0[a, c]
+        if acc > scale:
+            scale = acc
+        for t in range(nl):  # X[j] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
+            row = live[t]
+            acc = 0.0
+            for c in range(n):
+                acc += Jh0[a, c] * VT[row, c]
+            dots[t] = acc * act[row]
+        for t in range(nl):
+            row = live[t]
+            coef = dots[t]
+            for c in range(n):
+                X[j, c] -= coef * VT[row, c]
+    scale = np.sqrt(scale)
+    if k == 0:
+        return 0
+    svd_rows(X, k, n, RT, sv, False)
+    p = 0
+    for j in range(k):
+        if sv[j] <= RANK_RTOL * max(sv[0], scale) or sv[j] == 0.0:
+            break
+        sig[o + j] = sv[j]
+        inv = 1.0 / sv[j]
+        for b in range(k):
+            UT[o + j, rows[b]] = RT[j, b]
+        for c in range(n):
+            VT[o + j, c] = X[j, c] * inv
+        p += 1
+    return p
+
+
+@jit
 def decompose(w, mode, extrapolate=False):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
@@ -246,6 +306,7 @@ def decompose(w, mode, extrapolate=False):
     to the signs the rotations settle on, with fewer sweeps.
     """
     M, J, off, delta, width, identity, qidx, qinv = w.M, w.J, w.off, w.delta, w.width, w.identity, w.qidx, w.qinv
+    kind = w.kind
     L, LinvT, JshT, UT, VT, sig, act, rank = w.L, w.LinvT, w.JshT, w.UT, w.VT, w.sig, w.act, w.rank
     Rwarm, warm, pivots, dims, Jh0, P, live = w.Rwarm, w.warm, w.pivots, w.dims, w.Jh0, w.P, w.live
     VT_hist, hist, order = w.VT_hist, w.hist, w.order
@@ -302,206 +363,214 @@ def decompose(w, mode, extrapolate=False):
             dims[i] = 0
             hist[i] = 0
             continue
-        large = m > SMALL_LEVEL
-        d = n
-        seeded = False  # QT from last call's Vᵢ: nearly the right singular vectors already
-        warm_R = False  # QT from range_basis with last call's pivots: last call's R is a warm start
-        if large:
-            if warm[i] & 1 and projector and rank[i] == n - nl and n - nl < m:
-                d = n - nl
-                if dims[i] != d:  # the history holds vectors of another rank: seed from VT
-                    hist[i] = 0
-                seeded = _warm_basis(VT, VT_hist, hist[i], extrapolate, o, d, live, nl, QT)
-            if not seeded:
-                _form_P(VT, act, live, nl, P, w.Vt)
-            if not seeded and kept == 0:
-                # no direction above is fully active (e.g. dls): Pᵢ₋₁ has full rank but for accidents,
-                # so decompose all mᵢ rows (range_basis would return d = n; a direction it would drop,
-                # with a residual < RANGE_ATOL, gives a σ below the rank tolerance here)
-                d = n
-            elif not seeded:
-                d = range_basis(P, QT, X, sv, piv)
-                if warm[i] & 2 and d == dims[i] and d < m:
-                    warm_R = True
-                    for c in range(d):
-                        if piv[c] != pivots[i, c]:
-                            warm_R = False
-                            break
-                for c in range(d):
-                    pivots[i, c] = piv[c]
-        for a in range(o, o + m):
-            for b in range(o, o + m):
-                UT[a, b] = 0.0
-        p = 0
-        # numerical rank: σ below RANK_RTOL of the level's own scale (its largest row of Ĵ⁰ᵢ, before the
-        # projection) is zero. (Relative to σ_max alone, a level whose directions the levels above took
-        # entirely would keep its ~1e-16 round-off as "directions".)
-        scale = 0.0
-        for a in range(m):
-            acc = 0.0
-            for c in range(n):
-                acc += Jh0[o + a, c] * Jh0[o + a, c]
-            if acc > scale:
-                scale = acc
-        scale = np.sqrt(scale)
-        if d < m:
-            # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
-            # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
-            if projector:  # Qᵀ Pᵢ₋₁ = Qᵀ
-                for c in range(d):
-                    for k in range(n):
-                        S[c, k] = QT[c, k]
-            else:  # S[c, k] = Qᵀ[c] · P[:, k] = Qᵀ[c] · P[k] (P symmetric): dot products on rows
-                for c in range(d):
-                    qc = QT[c]
-                    for k in range(n):
-                        pk = P[k]
-                        acc = 0.0
-                        for l in range(n):
-                            acc += qc[l] * pk[l]
-                        S[c, k] = acc
-            if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ)
-                for c in range(d):
-                    Sc = S[c]
-                    for a in range(m):
-                        row = LinvT[qidx[o + a]]
-                        acc = 0.0
-                        for k in range(n):
-                            acc += Sc[k] * row[k]
-                        X[c, a] = acc
-            else:
-                for c in range(d):
-                    for a in range(m):
-                        acc = 0.0
-                        for k in range(n):
-                            acc += S[c, k] * Jh0[o + a, k]
-                        X[c, a] = acc
-            if warm_R:  # X ← R₀ᵀ X and R = R₀ (R₀: last call's rotation, in the same basis up to its drift)
-                for c in range(d):
-                    for a in range(m):
-                        S[c, a] = 0.0
-                    for b in range(d):
-                        rcb = Rwarm[o + c, o + b]
-                        for a in range(m):
-                            S[c, a] += rcb * X[b, a]
-                    for b in range(d):
-                        Rm[c, b] = Rwarm[o + c, o + b]
-                for c in range(d):
-                    for a in range(m):
-                        X[c, a] = S[c, a]
-            # rows nearly orthogonal already (seeded basis or last call's rotation): large pairs first.
-            # Seeded: the rows stay unsorted (each near its seed row), kept so for the next prediction.
-            svd_rows(X, d, m, Rm, sv, warm_R, COARSE if (seeded or warm_R) else 0.0, not seeded)
-            if not seeded:
-                for c in range(d):
-                    for b in range(d):
-                        Rwarm[o + c, o + b] = Rm[c, b]
-            # Vᵢ = Q R (rows in the SVD's order) into the history (or scratch), then sorted into VT
-            # (kept unless a seeded call repeats the last one: one that is not seeded starts it anew)
-            keep = extrapolate or not seeded or hist[i] == 0
-            if keep:
-                for c in range(d):
-                    for k in range(n):
-                        VT_hist[2, o + c, k] = VT_hist[1, o + c, k]
-                        VT_hist[1, o + c, k] = VT_hist[0, o + c, k]
-                hist[i] = min(hist[i] + 1, 3) if seeded else 1
-            Vu = VT_hist[0] if keep else S
-            for c in range(d):
-                vu = Vu[o + c] if keep else Vu[c]
-                for k in range(n):
-                    vu[k] = 0.0
-                for b in range(d):
-                    rcb = Rm[c, b]
-                    qb = QT[b]
-                    for k in range(n):
-                        vu[k] += rcb * qb[k]
-            for j in range(d):  # descending σ (already so unless seeded)
-                order[j] = j
-            if seeded:
-                for j in range(d):
-                    best = j
-                    for k in range(j + 1, d):
-                        if sv[order[k]] > sv[order[best]]:
-                            best = k
-                    tmp = order[j]
-                    order[j] = order[best]
-                    order[best] = tmp
-            dims[i] = d
-            smax = sv[order[0]]
-            for j in range(d):
-                c = order[j]
-                if sv[c] <= RANK_RTOL * max(smax, scale) or sv[c] == 0.0:
-                    break
-                sig[o + j] = sv[c]
-                inv = 1.0 / sv[c]
-                for a in range(m):
-                    UT[o + j, o + a] = X[c, a] * inv
-                vu = Vu[o + c] if keep else Vu[c]
-                for k in range(n):
-                    VT[o + j, k] = vu[k]
-                p += 1
-            warm[i] = 1 if seeded else 3
-        else:
-            # X = Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n); its SVD by rows, Rᵀ Ĵᵢ = Σ Vᵀ, gives Uᵢ = R.
-            if large:  # P formed: X[a] = Σ_k Ĵ⁰[a, k] P[k] (P symmetric)
-                for a in range(m):
-                    for c in range(n):
-                        X[a, c] = 0.0
-                    for k in range(n):
-                        jak = Jh0[o + a, k]
-                        if jak == 0.0:  # (a posture row of Ĵ⁰ = L⁻ᵀ is zero left of its diagonal)
-                            continue
-                        for c in range(n):
-                            X[a, c] += jak * P[k, c]
-            else:  # X[a] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
-                for a in range(m):
-                    for c in range(n):
-                        X[a, c] = Jh0[o + a, c]
-                    for t in range(nl):
-                        row = live[t]
-                        acc = 0.0
-                        for k in range(n):
-                            acc += Jh0[o + a, k] * VT[row, k]
-                        dots[t] = acc * act[row]
-                    for t in range(nl):
-                        row = live[t]
-                        coef = dots[t]
-                        for c in range(n):
-                            X[a, c] -= coef * VT[row, c]
-            # warm start from last call's rotation R₀: X ← R₀ᵀ X, then U = R₀ G
-            if dims[i] != 0:  # last call was in a basis of range(Pᵢ₋₁): its R is no m × m rotation
-                for a in range(m):
-                    for b in range(m):
-                        Rwarm[o + a, o + b] = 1.0 if a == b else 0.0
-            for a in range(m):
-                for c in range(n):
-                    S[a, c] = 0.0
-                for b in range(m):
-                    rba = Rwarm[o + a, o + b]
-                    for c in range(n):
-                        S[a, c] += rba * X[b, c]
-                for b in range(m):
-                    Rm[a, b] = Rwarm[o + a, o + b]
-            for a in range(m):
-                for c in range(n):
-                    X[a, c] = S[a, c]
-            svd_rows(X, m, n, Rm, sv, True)
-            for a in range(m):
-                for j in range(m):
-                    Rwarm[o + a, o + j] = Rm[a, j]
-            for j in range(m):
-                if sv[j] <= RANK_RTOL * max(sv[0], scale) or sv[j] == 0.0:
-                    break
-                sig[o + j] = sv[j]
-                inv = 1.0 / sv[j]
-                for a in range(m):
-                    UT[o + j, o + a] = Rm[j, a]
-                for k in range(n):
-                    VT[o + j, k] = X[j, k] * inv
-                p += 1
+        if kind[i] == KIND_JOINT_LIMITS:
+            # a joint-limit level: only the joints in their bands have a row (usually one or two of mᵢ)
+            d = n
+            p = _sparse_level(J, Jh0, VT, act, live, nl, o, m, piv, X, Rm, sv, dots, UT, sig)
             warm[i] = 0
             dims[i] = 0
             hist[i] = 0
+        else:
+            large = m > SMALL_LEVEL
+            d = n
+            seeded = False  # QT from last call's Vᵢ: nearly the right singular vectors already
+            warm_R = False  # QT from range_basis with last call's pivots: last call's R is a warm start
+            if large:
+                if warm[i] & 1 and projector and rank[i] == n - nl and n - nl < m:
+                    d = n - nl
+                    if dims[i] != d:  # the history holds vectors of another rank: seed from VT
+                        hist[i] = 0
+                    seeded = _warm_basis(VT, VT_hist, hist[i], extrapolate, o, d, live, nl, QT)
+                if not seeded:
+                    _form_P(VT, act, live, nl, P, w.Vt)
+                if not seeded and kept == 0:
+                    # no direction above is fully active (e.g. dls): Pᵢ₋₁ has full rank but for accidents,
+                    # so decompose all mᵢ rows (range_basis would return d = n; a direction it would drop,
+                    # with a residual < RANGE_ATOL, gives a σ below the rank tolerance here)
+                    d = n
+                elif not seeded:
+                    d = range_basis(P, QT, X, sv, piv)
+                    if warm[i] & 2 and d == dims[i] and d < m:
+                        warm_R = True
+                        for c in range(d):
+                            if piv[c] != pivots[i, c]:
+                                warm_R = False
+                                break
+                    for c in range(d):
+                        pivots[i, c] = piv[c]
+            for a in range(o, o + m):
+                for b in range(o, o + m):
+                    UT[a, b] = 0.0
+            p = 0
+            # numerical rank: σ below RANK_RTOL of the level's own scale (its largest row of Ĵ⁰ᵢ, before the
+            # projection) is zero. (Relative to σ_max alone, a level whose directions the levels above took
+            # entirely would keep its ~1e-16 round-off as "directions".)
+            scale = 0.0
+            for a in range(m):
+                acc = 0.0
+                for c in range(n):
+                    acc += Jh0[o + a, c] * Jh0[o + a, c]
+                if acc > scale:
+                    scale = acc
+            scale = np.sqrt(scale)
+            if d < m:
+                # Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ = (Ĵ⁰ᵢ Pᵢ₋₁ Q) Qᵀ with Qᵀ (d × n) an orthonormal basis of range(Pᵢ₋₁). The
+                # SVD of Xᵀ = Qᵀ Pᵢ₋₁ Ĵ⁰ᵢᵀ (d × m) by rows, Rᵀ Xᵀ = Σ Ũᵀ, gives Uᵢ = Ũ and Vᵢ = Q R.
+                if projector:  # Qᵀ Pᵢ₋₁ = Qᵀ
+                    for c in range(d):
+                        for k in range(n):
+                            S[c, k] = QT[c, k]
+                else:  # S[c, k] = Qᵀ[c] · P[:, k] = Qᵀ[c] · P[k] (P symmetric): dot products on rows
+                    for c in range(d):
+                        qc = QT[c]
+                        for k in range(n):
+                            pk = P[k]
+                            acc = 0.0
+                            for l in range(n):
+                                acc += qc[l] * pk[l]
+                            S[c, k] = acc
+                if identity[i]:  # Ĵ⁰ᵢ = Π L⁻ᵀ: Xᵀ[c, a] = S[c] · (row qidx[a] of L⁻ᵀ)
+                    for c in range(d):
+                        Sc = S[c]
+                        for a in range(m):
+                            row = LinvT[qidx[o + a]]
+                            acc = 0.0
+                            for k in range(n):
+                                acc += Sc[k] * row[k]
+                            X[c, a] = acc
+                else:
+                    for c in range(d):
+                        for a in range(m):
+                            acc = 0.0
+                            for k in range(n):
+                                acc += S[c, k] * Jh0[o + a, k]
+                            X[c, a] = acc
+                if warm_R:  # X ← R₀ᵀ X and R = R₀ (R₀: last call's rotation, in the same basis up to its drift)
+                    for c in range(d):
+                        for a in range(m):
+                            S[c, a] = 0.0
+                        for b in range(d):
+                            rcb = Rwarm[o + c, o + b]
+                            for a in range(m):
+                                S[c, a] += rcb * X[b, a]
+                        for b in range(d):
+                            Rm[c, b] = Rwarm[o + c, o + b]
+                    for c in range(d):
+                        for a in range(m):
+                            X[c, a] = S[c, a]
+                # rows nearly orthogonal already (seeded basis or last call's rotation): large pairs first.
+                # Seeded: the rows stay unsorted (each near its seed row), kept so for the next prediction.
+                svd_rows(X, d, m, Rm, sv, warm_R, COARSE if (seeded or warm_R) else 0.0, not seeded)
+                if not seeded:
+                    for c in range(d):
+                        for b in range(d):
+                            Rwarm[o + c, o + b] = Rm[c, b]
+                # Vᵢ = Q R (rows in the SVD's order) into the history (or scratch), then sorted into VT
+                # (kept unless a seeded call repeats the last one: one that is not seeded starts it anew)
+                keep = extrapolate or not seeded or hist[i] == 0
+                if keep:
+                    for c in range(d):
+                        for k in range(n):
+                            VT_hist[2, o + c, k] = VT_hist[1, o + c, k]
+                            VT_hist[1, o + c, k] = VT_hist[0, o + c, k]
+                    hist[i] = min(hist[i] + 1, 3) if seeded else 1
+                Vu = VT_hist[0] if keep else S
+                for c in range(d):
+                    vu = Vu[o + c] if keep else Vu[c]
+                    for k in range(n):
+                        vu[k] = 0.0
+                    for b in range(d):
+                        rcb = Rm[c, b]
+                        qb = QT[b]
+                        for k in range(n):
+                            vu[k] += rcb * qb[k]
+                for j in range(d):  # descending σ (already so unless seeded)
+                    order[j] = j
+                if seeded:
+                    for j in range(d):
+                        best = j
+                        for k in range(j + 1, d):
+                            if sv[order[k]] > sv[order[best]]:
+                                best = k
+                        tmp = order[j]
+                        order[j] = order[best]
+                        order[best] = tmp
+                dims[i] = d
+                smax = sv[order[0]]
+                for j in range(d):
+                    c = order[j]
+                    if sv[c] <= RANK_RTOL * max(smax, scale) or sv[c] == 0.0:
+                        break
+                    sig[o + j] = sv[c]
+                    inv = 1.0 / sv[c]
+                    for a in range(m):
+                        UT[o + j, o + a] = X[c, a] * inv
+                    vu = Vu[o + c] if keep else Vu[c]
+                    for k in range(n):
+                        VT[o + j, k] = vu[k]
+                    p += 1
+                warm[i] = 1 if seeded else 3
+            else:
+                # X = Ĵᵢ = Ĵ⁰ᵢ Pᵢ₋₁ (m × n); its SVD by rows, Rᵀ Ĵᵢ = Σ Vᵀ, gives Uᵢ = R.
+                if large:  # P formed: X[a] = Σ_k Ĵ⁰[a, k] P[k] (P symmetric)
+                    for a in range(m):
+                        for c in range(n):
+                            X[a, c] = 0.0
+                        for k in range(n):
+                            jak = Jh0[o + a, k]
+                            if jak == 0.0:  # (a posture row of Ĵ⁰ = L⁻ᵀ is zero left of its diagonal)
+                                continue
+                            for c in range(n):
+                                X[a, c] += jak * P[k, c]
+                else:  # X[a] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
+                    for a in range(m):
+                        for c in range(n):
+                            X[a, c] = Jh0[o + a, c]
+                        for t in range(nl):
+                            row = live[t]
+                            acc = 0.0
+                            for k in range(n):
+                                acc += Jh0[o + a, k] * VT[row, k]
+                            dots[t] = acc * act[row]
+                        for t in range(nl):
+                            row = live[t]
+                            coef = dots[t]
+                            for c in range(n):
+                                X[a, c] -= coef * VT[row, c]
+                # warm start from last call's rotation R₀: X ← R₀ᵀ X, then U = R₀ G
+                if dims[i] != 0:  # last call was in a basis of range(Pᵢ₋₁): its R is no m × m rotation
+                    for a in range(m):
+                        for b in range(m):
+                            Rwarm[o + a, o + b] = 1.0 if a == b else 0.0
+                for a in range(m):
+                    for c in range(n):
+                        S[a, c] = 0.0
+                    for b in range(m):
+                        rba = Rwarm[o + a, o + b]
+                        for c in range(n):
+                            S[a, c] += rba * X[b, c]
+                    for b in range(m):
+                        Rm[a, b] = Rwarm[o + a, o + b]
+                for a in range(m):
+                    for c in range(n):
+                        X[a, c] = S[a, c]
+                svd_rows(X, m, n, Rm, sv, True)
+                for a in range(m):
+                    for j in range(m):
+                        Rwarm[o + a, o + j] = Rm[a, j]
+                for j in range(m):
+                    if sv[j] <= RANK_RTOL * max(sv[0], scale) or sv[j] == 0.0:
+                        break
+                    sig[o + j] = sv[j]
+                    inv = 1.0 / sv[j]
+                    for a in range(m):
+                        UT[o + j, o + a] = Rm[j, a]
+                    for k in range(n):
+                        VT[o + j, k] = X[j, k] * inv
+                    p += 1
+                warm[i] = 0
+                dims[i] = 0
+                hist[i] = 0
         for j in range(p, m):
             for k in range(n):
                 VT[o + j, k] = 0.0
