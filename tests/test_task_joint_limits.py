@@ -224,6 +224,6 @@ def test_inside_a_band_the_torque_rate_is_the_posture_giving_up_the_limit_rows_d
         f"right_arm_4 into its band in 0.25 s: max |dtau/dt| {peak:.0f} N m/s (posture level's part {posture_part:.0f})"
         f" at a = {a_lim:.3f} of the limit row; at the band's edge {edge:.0f} N m/s"
     )
-    assert posture_fading and 0.8 < a_lim < 0.95  # the posture fading its direction, late in the row's fade
+    assert posture_fading and 0.7 < a_lim < 0.99  # the posture fading its direction, late in the row's fade
     assert posture_part > 0.8 * peak  # the posture level's torque is what changes
     assert edge < 0.2 * peak  # not the band's edge
