@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from srwbc_viz.control.kernel.jit import jit
-from srwbc_viz.control.kernel.limit_rows import KIND_JOINT_LIMITS
+from srwbc_viz.control.kernel.limit_rows import KIND_JOINT_LIMITS, limit_level_svd
 from srwbc_viz.control.kernel.linalg import cholesky, lower_inverse, range_basis, svd_rows
 from srwbc_viz.control.transitions import code_of
 
@@ -227,65 +227,6 @@ def _level_of(off, a) -> int:
 
 
 @jit
-def _sparse_level(J, Jh0, VT, act, live, nl, o, m, rows, X, RT, sv, dots, UT, sig) -> int:
-    r"""The SVD (8) of a level most of whose rows are zero (a joint-limit level: a row only for each joint in
-    its band), on its nonzero rows alone; returns the rank p and writes sig, UT (the level's block) and VT.
-
-    A zero row of Jᵢ is a zero row of Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, so with the k nonzero rows R: Ĵᵢ[R] = Ũ Σ Vᵀ gives
-    the level's σ and V, and Uᵢ is Ũ with zeros in the other rows (what the SVD of all mᵢ rows gives, up to the
-    signs of its vectors). k rows (Ĵ⁰ Pᵢ₋₁ in factored form, as a small level) cost a Jacobi SVD of k rows
-    instead of mᵢ: the rows' count is the number of joints in a band, not of joints watched. Cold-started
-    (the set of rows changes as joints enter and leave; k is small)."""
-    n = J.shape[1]
-    k = 0
-    for a in range(o, o + m):
-        for c in range(n):
-            if J[a, c] != 0.0:
-                rows[k] = a
-                k += 1
-                break
-    for a in range(o, o + m):
-        for b in range(o, o + m):
-            UT[a, b] = 0.0
-    scale = 0.0  # (the level's largest row of Ĵ⁰ᵢ: the rank's scale, as in decompose)
-    for j in range(k):
-        a = rows[j]
-        acc = 0.0
-        for c in range(n):
-            X[j, c] = Jh0[a, c]
-            acc += Jh0[a, c] * Jh0[a, c]
-        if acc > scale:
-            scale = acc
-        for t in range(nl):  # X[j] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
-            row = live[t]
-            acc = 0.0
-            for c in range(n):
-                acc += Jh0[a, c] * VT[row, c]
-            dots[t] = acc * act[row]
-        for t in range(nl):
-            row = live[t]
-            coef = dots[t]
-            for c in range(n):
-                X[j, c] -= coef * VT[row, c]
-    scale = np.sqrt(scale)
-    if k == 0:
-        return 0
-    svd_rows(X, k, n, RT, sv, False)
-    p = 0
-    for j in range(k):
-        if sv[j] <= RANK_RTOL * max(sv[0], scale) or sv[j] == 0.0:
-            break
-        sig[o + j] = sv[j]
-        inv = 1.0 / sv[j]
-        for b in range(k):
-            UT[o + j, rows[b]] = RT[j, b]
-        for c in range(n):
-            VT[o + j, c] = X[j, c] * inv
-        p += 1
-    return p
-
-
-@jit
 def decompose(w, mode, extrapolate=False):
     r"""Per-level weighted SVD (8), activation (17) and shaped J̄ᵢ, J̄ᵢ^#, Nᵢ (18a)–(18b).
 
@@ -366,7 +307,7 @@ def decompose(w, mode, extrapolate=False):
         if kind[i] == KIND_JOINT_LIMITS:
             # a joint-limit level: only the joints in their bands have a row (usually one or two of mᵢ)
             d = n
-            p = _sparse_level(J, Jh0, VT, act, live, nl, o, m, piv, X, Rm, sv, dots, UT, sig)
+            p = limit_level_svd(J, Jh0, VT, act, live, nl, o, m, piv, X, Rm, sv, dots, UT, sig, RANK_RTOL)
             warm[i] = 0
             dims[i] = 0
             hist[i] = 0

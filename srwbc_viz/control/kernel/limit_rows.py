@@ -14,13 +14,19 @@ A row active through ρᵥ alone has sₐ = sign(q̇ₖ) and xₐ = 0: the level
 opposes the joint's motion (its joint torque ≈ −D c² ρ² q̇ₖ, whatever the side), and, once active, strict
 priority keeps the levels below from accelerating it. Its J̇ is taken as the position part's only (ρᵥ
 depends on q̈, which the step does not know); the numerical d/dt J̄^# of the step sees the change.
+
+The level's SVD in ``decompose`` is taken on its nonzero rows only (``limit_level_svd``): k joints in a band
+cost a Jacobi SVD of k rows, not of all m.
 """
 
 from __future__ import annotations
 
-from srwbc_viz.control.kernel.jit import jit
+import numpy as np
 
-__all__ = ["KIND_JOINT_LIMITS", "MIN_ROW_WEIGHT", "limit_rows"]
+from srwbc_viz.control.kernel.jit import jit
+from srwbc_viz.control.kernel.linalg import svd_rows
+
+__all__ = ["KIND_JOINT_LIMITS", "MIN_ROW_WEIGHT", "limit_level_svd", "limit_rows"]
 
 #: The kernel code of the joint-limit kind (beside kinematics' KIND_* codes 0–3 and KIND_OTHER = −1).
 KIND_JOINT_LIMITS = 4
@@ -72,3 +78,63 @@ def limit_rows(w, q, dq, with_dot):
                     Jdot[a, k] = 0.0
             J[a, k] = scale[a] * rho * side
             xerr[a] = x
+
+
+@jit
+def limit_level_svd(J, Jh0, VT, act, live, nl, o, m, rows, X, RT, sv, dots, UT, sig, rtol) -> int:
+    r"""The SVD (8) of a joint-limit level (rows o:o+m) for ``decompose``, on its nonzero rows alone (a row only
+    for each joint in its band); returns the rank p (σ ≤ rtol·max(σ₁, largest row of Ĵ⁰ᵢ) is zero, as in
+    ``decompose``) and writes sig, UT (the level's block) and VT; the rest is ``decompose``'s scratch.
+
+    A zero row of Jᵢ is a zero row of Ĵᵢ = Jᵢ L⁻ᵀ Pᵢ₋₁, so with the k nonzero rows R: Ĵᵢ[R] = Ũ Σ Vᵀ gives
+    the level's σ and V, and Uᵢ is Ũ with zeros in the other rows (what the SVD of all mᵢ rows gives, up to the
+    signs of its vectors). k rows (Ĵ⁰ Pᵢ₋₁ in factored form, as a small level) cost a Jacobi SVD of k rows
+    instead of mᵢ: the rows' count is the number of joints in a band, not of joints watched. Cold-started
+    (the set of rows changes as joints enter and leave; k is small)."""
+    n = J.shape[1]
+    k = 0
+    for a in range(o, o + m):
+        for c in range(n):
+            if J[a, c] != 0.0:
+                rows[k] = a
+                k += 1
+                break
+    for a in range(o, o + m):
+        for b in range(o, o + m):
+            UT[a, b] = 0.0
+    scale = 0.0  # (the level's largest row of Ĵ⁰ᵢ: the rank's scale)
+    for j in range(k):
+        a = rows[j]
+        acc = 0.0
+        for c in range(n):
+            X[j, c] = Jh0[a, c]
+            acc += Jh0[a, c] * Jh0[a, c]
+        if acc > scale:
+            scale = acc
+        for t in range(nl):  # X[j] = Ĵ⁰[a] − Σₜ aₜ (Ĵ⁰[a] · vₜ) vₜ
+            row = live[t]
+            acc = 0.0
+            for c in range(n):
+                acc += Jh0[a, c] * VT[row, c]
+            dots[t] = acc * act[row]
+        for t in range(nl):
+            row = live[t]
+            coef = dots[t]
+            for c in range(n):
+                X[j, c] -= coef * VT[row, c]
+    scale = np.sqrt(scale)
+    if k == 0:
+        return 0
+    svd_rows(X, k, n, RT, sv, False)
+    p = 0
+    for j in range(k):
+        if sv[j] <= rtol * max(sv[0], scale) or sv[j] == 0.0:
+            break
+        sig[o + j] = sv[j]
+        inv = 1.0 / sv[j]
+        for b in range(k):
+            UT[o + j, rows[b]] = RT[j, b]
+        for c in range(n):
+            VT[o + j, c] = X[j, c] * inv
+        p += 1
+    return p
