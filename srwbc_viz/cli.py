@@ -1,5 +1,5 @@
 """Command line: ``srwbc-viz serve | replay | export | run | compare | sweep | sweep-report | init | check | bench |
-soak``."""
+soak | verify``."""
 
 from __future__ import annotations
 
@@ -544,6 +544,61 @@ def _parser_soak(sub) -> None:
     k.set_defaults(func=_soak)
 
 
+def _verify(args: argparse.Namespace) -> int:
+    from srwbc_viz.verify import verify
+
+    overrides: dict = {"duration_scale": args.duration_scale} if args.duration_scale is not None else {}
+    if args.experiments:
+        overrides["experiments"] = args.experiments.split(",")
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SrwbcError(f"verify --set: expected KEY=VALUE, got {item!r}")
+        try:
+            overrides[key.strip()] = float(value)
+        except ValueError:
+            raise SrwbcError(f"verify --set {key}: expected a number, got {value!r}") from None
+    data = verify(
+        args.robot,
+        args.out,
+        sensing=args.sensing,
+        overrides=overrides,
+        address=args.address,
+        workers=args.workers,
+        loop_seconds=args.loop_seconds,
+    )
+    passed = sum(c["passed"] for c in data["claims"])
+    n, skipped = len(data["claims"]), len(data["skipped"])
+    print(f"{passed}/{n} claims hold; {skipped} skipped; report: {args.out}/report.md")
+    return 0 if data["passed"] else 1
+
+
+def _parser_verify(sub) -> None:
+    v = sub.add_parser("verify", help="the paper's claims measured on a robot: report.md and claims.json")
+    v.add_argument("robot", help="ROBOT_DIR/robot.toml (as `srwbc-viz init` writes it) or its folder")
+    v.add_argument("--out", required=True, help="output directory")
+    v.add_argument("--sensing", choices=("ideal", "observer", "both"), default="both", help="(default both)")
+    v.add_argument(
+        "--duration-scale", type=float, default=None, help="every experiment's times × this (short runs; default 1)"
+    )
+    v.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one [verify] setting (overrides robot.toml's), e.g. --set stretch_time=3",
+    )
+    v.add_argument(
+        "--experiments", default=None, help="comma-separated subset of stretch,impedance,contact,paper (default all)"
+    )
+    v.add_argument("--address", default=None, help="run on this Ray cluster (as sweep --address); default: locally")
+    v.add_argument("--workers", type=int, default=1, help="runs at once (local process pool or Ray); default 1")
+    v.add_argument(
+        "--loop-seconds", type=float, default=5.0, help="seconds of the live loop for its realtime factor (0: skip)"
+    )
+    v.set_defaults(func=_verify)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="srwbc-viz", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -558,6 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parser_check(sub)
     _parser_bench(sub)
     _parser_soak(sub)
+    _parser_verify(sub)
     return parser
 
 

@@ -282,6 +282,7 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     max_torque = limits.number("max_torque", 5000.0, check=positive, allowed="> 0 [N m or N]")
     max_velocity = limits.number("max_velocity", 25.0, check=positive, allowed="> 0 [rad/s or m/s]")
     limits.finish()
+    top.raw("verify", {})  # `srwbc-viz verify`'s settings: validated by srwbc_viz/verify/settings.py
     top.finish()
     return RobotConfig(
         path,

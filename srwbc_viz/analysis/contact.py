@@ -101,9 +101,16 @@ def contact_metrics(
     }
 
 
-def figure_contact(logs: dict, path: str | Path, task: str = CONTACT_TASK) -> None:
+def figure_contact(
+    logs: dict,
+    path: str | Path,
+    task: str = CONTACT_TASK,
+    undisturbed: tuple[str, ...] = UNDISTURBED_TASKS,
+    window: tuple[float, float] = STEADY_WINDOW,
+    title: str = "The right hand pressed 5 cm into a table (K = 1000 N/m): force = K·depth",
+) -> None:
     """The claim's figure: per run (label → log), the normal contact force and K_n × depth over time, the
-    other TCP's and the platform's displacement below; the steady window shaded."""
+    other TCP's and the platform's displacement below (``undisturbed``); the steady window shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -112,7 +119,7 @@ def figure_contact(logs: dict, path: str | Path, task: str = CONTACT_TASK) -> No
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     styles = ("-", "--", ":")
     for (label, log), style in zip(logs.items(), styles, strict=False):
-        m = contact_metrics(log, task)
+        m = contact_metrics(log, task, undisturbed, window)
         t = np.asarray(log["t"])
         n = np.asarray(m["normal"])
         i = _level(log, task)
@@ -122,17 +129,17 @@ def figure_contact(logs: dict, path: str | Path, task: str = CONTACT_TASK) -> No
             t, force, style, color="tab:red", label=f"{label}: normal contact force ({m['steady_normal_force']:.2f} N)"
         )
         ax.plot(t, kd, style, color="tab:blue", lw=1, label=f"{label}: K·depth ({m['impedance_force']:.2f} N)")
-        for other, color in zip(UNDISTURBED_TASKS, ("tab:green", "tab:purple"), strict=True):
+        for other, color in zip(undisturbed, ("tab:green", "tab:purple", "tab:orange", "tab:brown"), strict=False):
             j = _level(log, other)
             e = np.asarray(log[f"err_{j}"])
-            e = e[:, :2] if other == "platform" else e
+            e = e[:, :2] if str(log["task_kinds"][j - 1]) == "platform_pose" else e
             ax2.plot(t, 1e3 * np.linalg.norm(e, axis=1), style, color=color, label=f"{label}: {other}")
     for a in (ax, ax2):
-        a.axvspan(*STEADY_WINDOW, color="0.9", zorder=0)
+        a.axvspan(*window, color="0.9", zorder=0)
         a.grid(alpha=0.3)
     ax.set_ylabel("force [N]")
     ax.legend(fontsize=7, loc="upper right")
-    ax.set_title("The right hand pressed 5 cm into a table (K = 1000 N/m): force = K·depth")
+    ax.set_title(title)
     ax2.set_ylabel("‖x̃‖ [mm]")
     ax2.set_xlabel("t [s]")
     ax2.legend(fontsize=7, loc="upper right", ncol=2)

@@ -20,7 +20,7 @@ from srwbc_viz.analysis.metrics import (
     task_metrics,
 )
 
-__all__ = ["PAPER_TASKS", "comparison_metrics", "report", "sim1_metrics", "sim2_metrics"]
+__all__ = ["PAPER_TASKS", "comparison_metrics", "impedance_response", "report", "sim1_metrics", "sim2_metrics"]
 
 #: The first five levels of the paper's hierarchy (Section V), by name.
 PAPER_TASKS = (
@@ -61,6 +61,39 @@ def _phase(log, i: int, component: int | None = None) -> np.ndarray:
     return (np.abs(f).sum(axis=1) > 0) if component is None else (f[:, component] != 0)
 
 
+def impedance_response(log, level: int, others=()) -> dict:
+    r"""A force on level ``level``'s frame (its collocated force ``fext_<level>`` non-zero): the steady
+    displacement against F/K and how far the levels ``others`` (1-based) moved meanwhile.
+
+    The steady window is the second half of the force's phase; the displacement is the mean task error
+    along the force's largest component there, F/K that component of the mean force over the task's
+    stiffness; ``others_max_error`` {level: max ‖x̃‖ over the phase after the transient, in each task's unit}.
+    """
+    t = log["t"]
+    phase = _phase(log, level)
+    t0, t1 = t[phase][0], t[phase][-1]
+    steady = phase & (t >= t0 + 0.5 * (t1 - t0))
+    f = log[f"fext_{level}"][steady].mean(axis=0)
+    k = log[f"stiffness_{level}"]
+    err = log[f"err_{level}"]
+    disp = err[steady].mean(axis=0)
+    axis = int(np.argmax(np.abs(f)))
+    settled = phase & (t > TRANSIENT)
+    return {
+        "window_s": [round(float(t[steady][0]), 3), round(float(t1), 3)],
+        "axis": axis,
+        "force_N": [round(float(v), 2) for v in f],
+        "displacement_m": _round(disp[axis]),
+        "expected_F_over_K_m": _round(f[axis] / k[axis]),
+        "relative_deviation": _round(abs(disp[axis] - f[axis] / k[axis]) / abs(f[axis] / k[axis])),
+        "displacement_range_m": [_round(err[steady][:, axis].min()), _round(err[steady][:, axis].max())],
+        "others_max_error": {
+            j: _round(np.linalg.norm(log[f"err_{j}"][settled], axis=1).max(), 6) if settled.any() else None
+            for j in others
+        },
+    }
+
+
 def sim2_metrics(log, reference=None) -> dict:
     """Simulation #2: desired impedance (F/K), decoupling of the right TCP, compliance of the disabled
     left hand through null-space compliance. ``reference``: the counterfactual run without the
@@ -76,25 +109,16 @@ def sim2_metrics(log, reference=None) -> dict:
     # Phase 1: force at the left TCP; steady part = second half of the phase.
     p1 = _phase(log, i_lpos)
     if p1.any():
-        t0, t1 = t[p1][0], t[p1][-1]
-        steady = p1 & (t >= t0 + 0.5 * (t1 - t0))
-        f = log[f"fext_{i_lpos}"][steady].mean(axis=0)
-        k = log[f"stiffness_{i_lpos}"]
-        disp = log[f"err_{i_lpos}"][steady].mean(axis=0)
-        axis = int(np.argmax(np.abs(f)))
-        settled = p1 & (t > TRANSIENT)
+        r = impedance_response(log, i_lpos, (i_rpos, i_rrot))
         out["phase1"] = {
-            "window_s": [round(float(t[steady][0]), 3), round(float(t1), 3)],
-            "left_tcp_force_N": [round(float(v), 2) for v in f],
-            "left_tcp_displacement_m": _round(disp[axis]),
-            "expected_F_over_K_m": _round(f[axis] / k[axis]),
-            "relative_deviation": _round(abs(disp[axis] - f[axis] / k[axis]) / abs(f[axis] / k[axis])),
-            "left_tcp_displacement_range_m": [
-                _round(log[f"err_{i_lpos}"][steady][:, axis].min()),
-                _round(log[f"err_{i_lpos}"][steady][:, axis].max()),
-            ],
-            "right_tcp_max_deviation_m": _round(np.linalg.norm(log[f"err_{i_rpos}"][settled], axis=1).max(), 6),
-            "right_tcp_max_rotation_rad": _round(np.linalg.norm(log[f"err_{i_rrot}"][settled], axis=1).max(), 6),
+            "window_s": r["window_s"],
+            "left_tcp_force_N": r["force_N"],
+            "left_tcp_displacement_m": r["displacement_m"],
+            "expected_F_over_K_m": r["expected_F_over_K_m"],
+            "relative_deviation": r["relative_deviation"],
+            "left_tcp_displacement_range_m": r["displacement_range_m"],
+            "right_tcp_max_deviation_m": r["others_max_error"][i_rpos],
+            "right_tcp_max_rotation_rad": r["others_max_error"][i_rrot],
         }
     # Phase 2: force at the right TCP; steady = its last second.
     p2 = _phase(log, i_rpos)
