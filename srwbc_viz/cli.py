@@ -550,6 +550,8 @@ def _verify(args: argparse.Namespace) -> int:
     overrides: dict = {"duration_scale": args.duration_scale} if args.duration_scale is not None else {}
     if args.experiments:
         overrides["experiments"] = args.experiments.split(",")
+    if args.end_effectors:
+        overrides["end_effectors"] = args.end_effectors.split(",")
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep:
@@ -588,6 +590,7 @@ def _parser_verify(sub) -> None:
         metavar="KEY=VALUE",
         help="one [verify] setting (overrides robot.toml's), e.g. --set stretch_time=3",
     )
+    v.add_argument("--end-effectors", default=None, help="comma-separated translation tasks to verify (default all)")
     v.add_argument(
         "--experiments", default=None, help="comma-separated subset of stretch,impedance,contact,paper (default all)"
     )

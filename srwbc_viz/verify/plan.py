@@ -190,15 +190,18 @@ def _impedance(
         robot,
         ctrl,
     )
-    lines += ["[controller]", "null_space_compliance = true", "", "[reference]", 'start = "home"', ""]
+    nsc = facts.posture_task is not None and facts.task_kinds[-1] == "posture"  # (30) acts on the lowest posture level
+    lines += ["[controller]", f"null_space_compliance = {_toml(nsc)}", "", "[reference]", 'start = "home"', ""]
     lines += _event(push[0], wrench={"id": "push", "link": ee.frame, "force": force}, until=push[1])
     info: dict = {"push": push, "force": force, "axis": axis, "level": ee.level, "frame": ee.frame}
     end = push[1] + TRANSIENT
     chain_k = [facts.posture_stiffness[j] for j in ee.chain if j in facts.posture_stiffness]
     if ee.orientation_task is None:
         skips.append(Skip(f"twist on {ee.frame}", "no rotation task on this frame to disable"))
-    elif not chain_k:
-        skips.append(Skip(f"twist on {ee.frame}", "no posture level over its chain (null-space compliance (30))"))
+    elif not chain_k or not nsc:
+        skips.append(
+            Skip(f"twist on {ee.frame}", "no posture level (the lowest) over its chain: no null-space compliance (30)")
+        )
     else:
         efforts = [facts.efforts[j] for j in ee.chain]
         torque = min(float(s["twist_angle"]) * min(chain_k), 0.5 * min(efforts))
@@ -295,13 +298,19 @@ def build_experiments(
             f"verify: {facts.name} has no end-effector task (a translation level); its hierarchy: "
             + ", ".join(f"{n} ({k})" for n, k in zip(facts.task_names, facts.task_kinds, strict=True))
         )
+    chosen = s["end_effectors"]
+    names = [e.position_task for e in facts.end_effectors]
+    for name in chosen:
+        if name not in names:
+            raise ConfigError(robot, "verify.end_effectors", f"{name!r} is not a translation task; they are: {names}")
+    effectors = [e for e in facts.end_effectors if not chosen or e.position_task in chosen]
     skips: list[Skip] = []
     if facts.posture_task is None:
         skips.append(Skip("null-space compliance (30)", "the hierarchy has no posture level"))
     wanted = s["experiments"]
     experiments: list[Experiment] = []
     if "stretch" in wanted:
-        for ee in facts.end_effectors:
+        for ee in effectors:
             if ee.singular_at_boundary:
                 experiments += _stretch(ee, facts, s, folder, robot, controller)
             else:
@@ -314,7 +323,7 @@ def build_experiments(
                         f"level's limit {ee.mass_limit:.3g} kg: the rest of the body moves the frame there",
                     )
                 )
-    first = facts.end_effectors[0]
+    first = effectors[0]
     if "impedance" in wanted:
         experiments.append(_impedance(first, facts, s, folder, robot, controller, skips))
     if "contact" in wanted:

@@ -56,6 +56,7 @@ DEFAULTS: dict[str, tuple[float | list, str, str]] = {
     "twist_return": (0.005, "rad", "claim: the disabled frame's angle 2 s after the twist ≤ before + this"),
     "contact_error": (0.05, "", "claim: |f_n / (K_n depth) − 1| ≤ this"),
     "experiments": (list(EXPERIMENTS), "", "which experiments to run"),
+    "end_effectors": ([], "", "the translation tasks to verify (empty: all; the push and the table: the first)"),
 }
 
 
@@ -115,6 +116,10 @@ def read_settings(robot_file: Path, overrides: dict | None = None) -> VerifySett
 
 
 def _checked(path: Path, name: str, value, default):
+    if name == "end_effectors":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(path, f"verify.{name}", "expected a list of translation task names")
+        return list(value)
     if isinstance(default, list):
         if not isinstance(value, list) or any(v not in EXPERIMENTS for v in value):
             raise ConfigError(path, f"verify.{name}", f"expected a list of {', '.join(EXPERIMENTS)}")
