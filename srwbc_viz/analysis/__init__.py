@@ -39,6 +39,7 @@ _HOMES = {
     "write_json": "metrics",
     "PAPER_TASKS": "paper",
     "comparison_metrics": "paper",
+    "impedance_response": "paper",
     "report": "paper",
     "sim1_metrics": "paper",
     "sim2_metrics": "paper",

@@ -53,7 +53,7 @@ def _figure_stretch(task: str, logs: dict, mask, path: Path) -> None:
     ax.set_yscale("log")
     ax.set_ylabel("‖dτ/dt‖ [N m/s]")
     ax.legend(fontsize=8)
-    ax.set_title(f"{task} stretched beyond its reach twice (yellow: singular, found in the smooth run)")
+    ax.set_title(f"{task} through its straightened arm (yellow: singular, found in the smooth run)")
     ax2.set_ylabel(f"{task} ‖x̃‖ [mm]")
     ax2.set_xlabel("t [s]")
     fig.tight_layout()
