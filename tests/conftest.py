@@ -10,7 +10,24 @@ import pytest
 
 from srwbc_viz.config import load_controller, load_robot
 from srwbc_viz.control import Controller
+from srwbc_viz.perf.bench import example_robot_data_dir
 from srwbc_viz.robot.model import RobotModel
+
+#: The robots of a pip-installed example-robot-data (the test extra has it), or None.
+ROBOTS_DIR = example_robot_data_dir()
+
+
+@pytest.fixture(scope="session")
+def panda_init(tmp_path_factory):
+    """Panda through ``srwbc-viz init`` (its folder: robot.toml, controller.toml with the limit levels), made once
+    for the session; tests write their own files into it, under names of their own, and never change init's."""
+    if ROBOTS_DIR is None:
+        pytest.skip("needs example-robot-data (the test extra has it)")
+    from srwbc_viz.robot.init import init_robot
+
+    folder = tmp_path_factory.mktemp("panda_init") / "panda"
+    init_robot(ROBOTS_DIR / "panda_description/urdf/panda.urdf", folder)
+    return folder
 
 
 @pytest.fixture(scope="session")

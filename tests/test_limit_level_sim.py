@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -211,31 +209,13 @@ def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, 
 
 # ----------------------------------------------------------------------------------------------------- Panda
 
-ROBOTS_DIR = next(
-    (
-        Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-        for p in sys.path
-        if (Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots").is_dir()
-    ),
-    None,
-)
 PANDA_TARGETS = {"close to the base": (0.1, 0.0, 0.25), "stretched": (0.85, 0.0, 0.4)}
 
 
 @pytest.fixture(scope="module")
-def panda(tmp_path_factory) -> tuple[Path, Path]:
+def panda(panda_init) -> tuple[Path, Path]:
     """Panda through `srwbc-viz init`: (its folder, its controller.toml without the limits)."""
-    if ROBOTS_DIR is None:
-        pytest.skip("needs example-robot-data")
-    folder = tmp_path_factory.mktemp("panda")
-    proc = subprocess.run(
-        [sys.executable, "-m", "srwbc_viz.cli", "init", str(ROBOTS_DIR / "panda_description/urdf/panda.urdf")]
-        + ["--out", str(folder)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    folder = panda_init
     text = (folder / "controller.toml").read_text()
     assert '[[task]]\nname = "joint_limits"' in text and "torque_limits = true" in text  # init writes both
     off = folder / "controller_off.toml"

@@ -6,14 +6,12 @@ dissipated by MuJoCo's soft contact)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from test_limit_level_sim import ROBOTS_DIR, without_self_collision
+from test_limit_level_sim import without_self_collision
 
 from srwbc_viz.config import STATIC_CONFIG
 from srwbc_viz.robot.model import RobotModel
@@ -72,19 +70,8 @@ def _run(path: Path, steps: int):
 
 
 @pytest.fixture(scope="module")
-def panda(tmp_path_factory) -> Path:
-    if ROBOTS_DIR is None:
-        pytest.skip("needs example-robot-data")
-    folder = tmp_path_factory.mktemp("panda")
-    proc = subprocess.run(
-        [sys.executable, "-m", "srwbc_viz.cli", "init", str(ROBOTS_DIR / "panda_description/urdf/panda.urdf")]
-        + ["--out", str(folder)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
-    return folder
+def panda(panda_init) -> Path:
+    return panda_init
 
 
 def test_panda_without_the_self_collision_level_touches_itself_unsensed_and_stays_stable(tmp_path, panda):

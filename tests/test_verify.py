@@ -20,14 +20,6 @@ from srwbc_viz.config import STATIC_CONFIG
 from srwbc_viz.errors import SrwbcError
 from srwbc_viz.verify import verify
 
-ROBOTS_DIR = next(
-    (
-        Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-        for p in sys.path
-        if (Path(p) / "cmeel.prefix" / "share" / "example-robot-data" / "robots").is_dir()
-    ),
-    None,
-)
 SHORT = {"duration_scale": 0.3, "stretch_from": 0.7, "stretch_fraction": 1.2}
 CLAIM_KEYS = {
     "name",
@@ -52,14 +44,9 @@ def default_robot(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def panda(tmp_path_factory):
-    if ROBOTS_DIR is None:
-        pytest.skip("the Panda test needs `pip install example-robot-data` (the test extra has it)")
-    from srwbc_viz.robot.init import init_robot
-
-    root = tmp_path_factory.mktemp("verify_panda")
-    init_robot(ROBOTS_DIR / "panda_description/urdf/panda.urdf", root / "panda")
-    out = root / "report"
+def panda(panda_init):
+    root = panda_init.parent  # the session's Panda from init (tests/conftest.py): root / "panda"
+    out = root / "verify_report"
     data = verify(root / "panda" / "robot.toml", out, sensing="ideal", overrides=SHORT, loop_seconds=0.0)
     return root, out, data
 
