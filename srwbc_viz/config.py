@@ -14,8 +14,7 @@ from __future__ import annotations
 import fnmatch
 import math
 import tomllib
-from collections.abc import Callable, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,13 +26,14 @@ from srwbc_viz.control.params import (
     non_negative,
     number,
     positive,
-    type_name,
 )
 from srwbc_viz.control.tasks import PostureTask, TaskSpec, task_kind
-from srwbc_viz.errors import ConfigError, InvalidParameter
-from srwbc_viz.robot.collision import FALLBACKS, MESH_MODES, CollisionConfig
+from srwbc_viz.errors import ConfigError
+from srwbc_viz.robot.collision import CollisionConfig
+from srwbc_viz.robot.keys import ROBOT_FILE
 from srwbc_viz.robot.limits import OVERRIDE_KEYS, SWITCHES, JointLimits, LimitError, parse_urdf_limits
-from srwbc_viz.robot.urdf import BASES, MIMIC_MODES, RobotDescription, read_description
+from srwbc_viz.robot.urdf import RobotDescription, read_description
+from srwbc_viz.schema import Table
 
 __all__ = [
     "REPO_ROOT",
@@ -63,8 +63,6 @@ STATIC_CONFIG = next(
 
 TRANSITIONS = CONTROLLER_PARAMETERS["transition"].choices
 
-_MISSING = object()
-
 
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a syntax error becomes a ConfigError naming the file."""
@@ -78,72 +76,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, "(file)", f"cannot read it: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "(syntax)", str(exc)) from None
-
-
-class Table:
-    """A TOML table being read: every key taken is checked, leftovers are errors."""
-
-    def __init__(self, data: Any, file: Path, key: str):
-        if not isinstance(data, dict):
-            raise ConfigError(file, key or "(top level)", f"expected a table, got {type_name(data)}")
-        self.data, self.file, self.key = data, file, key
-        self._taken: set[str] = set()
-
-    def path(self, name: str) -> str:
-        return f"{self.key}.{name}" if self.key else name
-
-    def error(self, name: str, reason: str) -> ConfigError:
-        return ConfigError(self.file, self.path(name), reason)
-
-    def has(self, name: str) -> bool:
-        return name in self.data
-
-    def raw(self, name: str, default: Any = _MISSING) -> Any:
-        self._taken.add(name)
-        if name not in self.data:
-            if default is _MISSING:
-                raise self.error(name, "missing (required)")
-            return default
-        return self.data[name]
-
-    def table(self, name: str, default: Any = _MISSING) -> Table:
-        return Table(self.raw(name, default), self.file, self.path(name))
-
-    def string(self, name: str, default: Any = _MISSING, choices: tuple[str, ...] | None = None) -> str:
-        value = self.raw(name, default)
-        if not isinstance(value, str):
-            raise self.error(name, f"expected a string, got {type_name(value)}")
-        if choices is not None and value not in choices:
-            raise self.error(name, f"{value!r} is not one of {', '.join(map(repr, choices))}")
-        return value
-
-    def boolean(self, name: str, default: Any = _MISSING) -> bool:
-        value = self.raw(name, default)
-        if not isinstance(value, bool):
-            raise self.error(name, f"expected true or false, got {type_name(value)}")
-        return value
-
-    def number(
-        self, name: str, default: Any = _MISSING, *, check: Callable[[float], bool] | None = None, allowed: str = ""
-    ) -> float:
-        value = self.raw(name, default)
-        with self.attributing():
-            return number(name, value, check, allowed)
-
-    @contextmanager
-    def attributing(self):
-        """Turn an InvalidParameter raised inside into a ConfigError on this table's file and key."""
-        try:
-            yield
-        except InvalidParameter as exc:
-            raise ConfigError(self.file, self.path(exc.key), exc.reason) from None
-
-    def finish(self, what: str = "") -> None:
-        """Every key was taken; otherwise a ConfigError on the first unknown one (``what``: whose keys)."""
-        unknown = [k for k in self.data if k not in self._taken]
-        if unknown:
-            allowed = ", ".join(sorted(self._taken)) or "(none)"
-            raise self.error(unknown[0], f"unknown key{f' {what}' if what else ''}; allowed keys here: {allowed}")
 
 
 # --------------------------------------------------------------------------------------------- URDF
@@ -197,12 +129,8 @@ class RobotConfig:
         return tuple(self.description.joints)
 
 
-#: Armature of joints no pattern matches, unless ``[robot.armature] default`` says otherwise [kg m² or kg].
-DEFAULT_ARMATURE = 0.0
-
-
 def _strings(table: Table, key: str) -> list[str]:
-    value = table.raw(key, [])
+    value = table.raw(key)
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise table.error(key, "expected an array of strings")
     return value
@@ -212,12 +140,12 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     """Load and validate a robot TOML file (see ``static_config/robot.toml`` and ``docs/own-robot.md`` for the
     keys)."""
     path = Path(path)
-    top = Table(read_toml(path), path, "")
+    top = Table(read_toml(path), path, "", ROBOT_FILE)  # (every key read is declared in robot/keys.py)
     robot = top.table("robot")
     name = robot.string("name")
     urdf = (path.parent / robot.string("urdf")).resolve()
-    base = robot.string("base", "urdf", BASES)
-    pose = robot.raw("base_pose", [0.0] * 6)
+    base = robot.string("base")
+    pose = robot.raw("base_pose")
     if not isinstance(pose, list) or len(pose) != 6:
         raise robot.error("base_pose", "expected 6 numbers: x, y, z [m], roll, pitch, yaw [rad]")
     with robot.attributing():
@@ -225,15 +153,15 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     if base == "urdf" and robot.has("base_pose"):
         raise robot.error("base_pose", 'a pose needs base = "fixed" or "planar"')
     lock = _strings(robot, "lock")
-    mimic = robot.string("mimic", "follow", MIMIC_MODES)
-    inertia = robot.string("inertia", "error", ("error", "placeholder"))
+    mimic = robot.string("mimic")
+    inertia = robot.string("inertia")
     package_dirs = tuple((path.parent / d).resolve() for d in _strings(robot, "package_dirs"))
     controller = robot.raw("controller", None)
     if controller is not None and not isinstance(controller, str):
         raise robot.error("controller", "expected a path (string) to a controller TOML file")
     controller = (path.parent / controller).resolve() if controller else None
-    raw_home = robot.table("home", {})
-    home_values = {j: raw_home.number(j, allowed="a position [rad or m]") for j in list(raw_home.data)}
+    raw_home = robot.table("home")
+    home_values = {j: raw_home.number(j) for j in list(raw_home.data)}
     raw_home.finish()
     info = read_description(
         urdf, base=base, base_pose=pose, lock=lock, home=home_values, mimic=mimic, inertia=inertia, config=path
@@ -245,12 +173,12 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     for j, value in zip(info.base_joints, pose[:2] + pose[5:], strict=False):
         home.setdefault(j, value)
 
-    arm = robot.table("armature", {})
-    default = arm.number("default", DEFAULT_ARMATURE, check=non_negative, allowed="≥ 0 [kg m² or kg]")
+    arm = robot.table("armature")
+    default = arm.number("default")
     armature = dict.fromkeys(info.joints, default)
     assigned: set[str] = set()
     for pattern in [k for k in arm.data if k != "default"]:
-        value = arm.number(pattern, check=non_negative, allowed="≥ 0 [kg m² or kg]")
+        value = arm.number(pattern)
         matches = [j for j in info.joints if fnmatch.fnmatchcase(j, pattern)]
         if not matches:
             raise arm.error(pattern, f"pattern matches no movable joint; joints: {', '.join(info.joints)}")
@@ -263,7 +191,7 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
     collision = _collision(robot, info, path)
     robot.finish()
 
-    platform = top.table("platform", {})
+    platform = top.table("platform")
     joints = platform.raw("joints", list(info.base_joints))
     if not isinstance(joints, list) or any(j not in info.joints for j in joints) or len(set(joints)) != len(joints):
         raise platform.error(
@@ -276,11 +204,11 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
         raise platform.error("servo_velocity_gain", f"expected {len(joints)} numbers (one per platform joint)")
     with platform.attributing():
         kv = tuple(number("servo_velocity_gain", v, positive, "> 0") for v in kv)
-    kp = platform.number("servo_position_gain", 20.0, check=non_negative, allowed="≥ 0 [1/s]")
+    kp = platform.number("servo_position_gain")
     platform.finish()
-    limits = top.table("limits", {})
-    max_torque = limits.number("max_torque", 5000.0, check=positive, allowed="> 0 [N m or N]")
-    max_velocity = limits.number("max_velocity", 25.0, check=positive, allowed="> 0 [rad/s or m/s]")
+    limits = top.table("limits")
+    max_torque = limits.number("max_torque")
+    max_velocity = limits.number("max_velocity")
     limits.finish()
     top.finish()
     return RobotConfig(
@@ -306,15 +234,15 @@ def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
 
 def _collision(robot: Table, info: RobotDescription, path: Path) -> CollisionConfig:
     """``[robot.collision]``: switches, the SRDF, the excluded link pairs (:mod:`srwbc_viz.robot.collision`)."""
-    table = robot.table("collision", {})
-    enabled = table.boolean("enabled", True)
-    meshes = table.string("meshes", "convex", MESH_MODES)
-    fallback = table.string("fallback", "error", FALLBACKS)
-    srdf_name = table.string("srdf", "")
+    table = robot.table("collision")
+    enabled = table.boolean("enabled")
+    meshes = table.string("meshes")
+    fallback = table.string("fallback")
+    srdf_name = table.string("srdf")
     srdf = (path.parent / srdf_name).resolve() if srdf_name else None
     if srdf is not None and not srdf.is_file():
         raise table.error("srdf", f"no such file: {srdf}")
-    raw = table.raw("exclude", [])
+    raw = table.raw("exclude")
     if not isinstance(raw, list):
         raise table.error("exclude", 'expected an array of link pairs, e.g. [["torso_1", "torso_2"]]')
     exclude = set()
