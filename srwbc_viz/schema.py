@@ -109,6 +109,24 @@ class Schema:
             return exact
         return next((k for k in self.children(table) if k.name.startswith("<")), None)
 
+    def undeclared(self, data: dict[str, Any], table: str = "", where: str = "") -> list[str]:
+        """The keys of a parsed file (``data``) this schema does not declare, as dotted paths.
+
+        A declared table with no keys declared inside (``controller``, ``task.<name>``: the controller
+        file's keys) is not looked into."""
+        out = []
+        for name, value in data.items():
+            path = f"{where}.{name}" if where else name
+            key = self.find(table, name)
+            if key is None:
+                out.append(path)
+            elif key.is_table and self.children(key.path):
+                items = value if isinstance(value, list) else [value]
+                for k, item in enumerate(items):
+                    if isinstance(item, dict):
+                        out += self.undeclared(item, key.path, f"{path}[{k + 1}]" if isinstance(value, list) else path)
+        return out
+
 
 class Table:
     """A TOML table being read: every key taken is checked, leftovers are errors.
@@ -156,7 +174,8 @@ class Table:
         if declared is not None and not isinstance(declared.default, Computed):
             if default is _MISSING:
                 default = _MISSING if declared.default is REQUIRED else copy.deepcopy(declared.default)
-            elif default != declared.default:
+            # (a required key may be read with a default: the loader reports its absence in its own words)
+            elif declared.default is not REQUIRED and default != declared.default:
                 raise UndeclaredKey(f"{declared.path}: the loader's default {default!r} is not the declared one")
         self._taken.add(name)
         if name not in self.data:

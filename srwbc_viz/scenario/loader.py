@@ -28,7 +28,6 @@ Format (see ``static_config/scenarios/*.toml``)::
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,11 +40,10 @@ from srwbc_viz.config import (
     Table,
     load_controller,
     load_robot,
-    non_negative,
-    positive,
     read_toml,
 )
 from srwbc_viz.errors import ConfigError
+from srwbc_viz.scenario.keys import SCENARIO_FILE
 from srwbc_viz.scenario.objects import read_objects
 from srwbc_viz.scenario.references import PlatformCircle
 from srwbc_viz.scenario.settings import apply_settings
@@ -117,7 +115,7 @@ def load_scenario(
     s = top.table("scenario")
     name = s.string("name", path.stem)
     description = s.string("description", "")
-    duration = s.number("duration", 10.0, check=positive, allowed="> 0 [s]")
+    duration = s.number("duration")
     robot_path = (path.parent / s.string("robot", str(STATIC_CONFIG / "robot.toml"))).resolve()
     controller_path = (path.parent / s.string("controller", str(STATIC_CONFIG / "controller.toml"))).resolve()
     s.finish()
@@ -165,7 +163,7 @@ def _read(path: Path, settings: Mapping[str, Any]) -> Table:
                 "controller": str(_default_controller(path, data)),
             }
         }
-    return Table(apply_settings(data, settings, path), path, "")
+    return Table(apply_settings(data, settings, path), path, "", SCENARIO_FILE)  # (keys: scenario/keys.py)
 
 
 def _controller(
@@ -211,7 +209,10 @@ def _reference(
     if start_raw == "home":
         start = dict(robot.home)
     elif isinstance(start_raw, dict):
-        start = {**robot.home, **_joint_values(Table(start_raw, ref.file, ref.path("start")), robot)}
+        start = {
+            **robot.home,
+            **_joint_values(Table(start_raw, ref.file, ref.path("start"), ref.schema, "reference.start"), robot),
+        }
     else:
         raise ref.error("start", 'expected "home" or a table of joint values')
     keyframes = _keyframes(ref, robot)
@@ -229,8 +230,8 @@ def _keyframes(ref: Table, robot: RobotConfig) -> tuple[tuple[float, dict[str, f
     keyframes = []
     last_t: dict[str, float] = {}
     for k, raw in enumerate(raw_keys, 1):
-        kt = Table(raw, ref.file, f"reference.keyframe[{k}]")
-        t = kt.number("t", check=positive, allowed="> 0 [s], increasing for each joint")
+        kt = Table(raw, ref.file, f"reference.keyframe[{k}]", ref.schema, "reference.keyframe")
+        t = kt.number("t")
         values = _joint_values(kt.table("joints"), robot)
         for j in values:
             if t <= last_t.get(j, 0.0):
@@ -246,11 +247,11 @@ def _circle(c: Table, robot: RobotConfig) -> PlatformCircle:
     if len(robot.platform_joints) < 2:
         raise c.error("radius", "the robot has no platform joints ([platform] joints in the robot file)")
     circle = PlatformCircle(
-        radius=c.number("radius", check=non_negative, allowed="≥ 0 [m]"),
-        period=c.number("period", check=positive, allowed="> 0 [s]"),
-        start=c.number("start", 0.0, check=non_negative, allowed="≥ 0 [s]"),
-        ramp=c.number("ramp", 1.0, check=positive, allowed="> 0 [s]"),
-        end=c.number("end", math.inf, check=positive, allowed="> 0 [s]"),
+        radius=c.number("radius"),
+        period=c.number("period"),
+        start=c.number("start"),
+        ramp=c.number("ramp"),
+        end=c.number("end"),
     )
     c.finish()
     return circle
@@ -273,7 +274,7 @@ def _events(top: Table, path: Path, controller: ControllerConfig, robot: RobotCo
     task_names = [t.name for t in controller.tasks]
     events: list[TimedCommand] = []
     for k, raw in enumerate(raw_events, 1):
-        events += read_event(Table(raw, path, f"event[{k}]"), task_names, robot)
+        events += read_event(Table(raw, path, f"event[{k}]", top.schema, "event"), task_names, robot)
     events.sort(key=lambda e: e.t)
     return tuple(events)
 

@@ -85,7 +85,9 @@ def read_objects(top: Table, source: Path) -> tuple[WorldObject, ...]:
             raise world.error(f"object[{k}].name", "each object needs a name (a non-empty string)")
         if any(o.name == name for o in out):
             raise world.error(f"object.{name}.name", f"two objects are named {name!r}")
-        out.append(_read_object(Table(item, top.file, f"world.object.{name}"), name, source))
+        out.append(
+            _read_object(Table(item, top.file, f"world.object.{name}", top.schema, "world.object"), name, source)
+        )
     return tuple(out)
 
 
@@ -117,7 +119,7 @@ def _read_object(t: Table, name: str, source: Path) -> WorldObject:
         raise t.error("mass", "only a free object has a mass (free = true); a static one is part of the world")
     else:
         mass = 0.0
-    friction = t.number("friction", 1.0, check=lambda v: v >= 0, allowed="≥ 0 (sliding friction coefficient)")
+    friction = t.number("friction")
     rgba = read_vector(t, "rgba", 4)
     if rgba is not None and not all(0.0 <= v <= 1.0 for v in rgba):
         raise t.error("rgba", "expected 4 numbers in 0..1")

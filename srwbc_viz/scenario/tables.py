@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from srwbc_viz.config import TRANSITIONS, ControllerConfig, RobotConfig, Table, non_negative, positive
+from srwbc_viz.config import TRANSITIONS, ControllerConfig, RobotConfig, Table
 from srwbc_viz.control.params import TASK_PARAMETERS
 from srwbc_viz.scenario.spec import TimedCommand, Waypoint
 from srwbc_viz.sim.commands import ApplyWrench, ClearWrench, SetEnabled, SetThreshold, SetTransition
@@ -26,8 +26,8 @@ def read_targets(ref: Table, controller: ControllerConfig) -> dict[str, tuple[Wa
     specs = {t.name: t for t in controller.tasks}
     out: dict[str, list[Waypoint]] = {}
     for k, item in enumerate(raw, 1):
-        tt = Table(item, ref.file, f"reference.target[{k}]")
-        t = tt.number("t", check=positive, allowed="> 0 [s], increasing for each task")
+        tt = Table(item, ref.file, f"reference.target[{k}]", ref.schema, "reference.target")
+        t = tt.number("t")
         task = tt.string("task")
         if task not in specs:
             raise tt.error("task", f"{task!r} is not a task; tasks: {', '.join(specs)}")
@@ -56,7 +56,7 @@ _ACTIONS = ("disable", "enable", "wrench", "clear_wrench", "threshold", "transit
 
 
 def read_event(e: Table, tasks: list[str], robot: RobotConfig) -> list[TimedCommand]:
-    t = e.number("t", check=non_negative, allowed="≥ 0 [s]")
+    t = e.number("t")
     actions = [a for a in _ACTIONS if e.has(a)]
     if len(actions) != 1:
         raise e.error("t", f"an event needs exactly one action of {', '.join(_ACTIONS)}; got {actions or 'none'}")
