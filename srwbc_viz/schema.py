@@ -24,7 +24,7 @@ from typing import Any
 from srwbc_viz.control.params import number, type_name
 from srwbc_viz.errors import ConfigError, InvalidParameter
 
-__all__ = ["REQUIRED", "Computed", "Key", "Schema", "Table", "UndeclaredKey"]
+__all__ = ["REQUIRED", "Computed", "Key", "Schema", "Table", "UndeclaredKey", "toml_value"]
 
 
 class _Required:
@@ -79,6 +79,30 @@ class Key:
     @property
     def is_table(self) -> bool:
         return self.type in ("table", "array of tables")
+
+    @property
+    def default_text(self) -> str:
+        """The default as the reference shows it: a TOML value, ``required``, or the computed default's words."""
+        if self.default is REQUIRED:
+            return "required"
+        if isinstance(self.default, Computed):
+            return self.default.text
+        return toml_value(self.default)
+
+
+def toml_value(value: Any) -> str:
+    """A value as it is written in TOML (``"convex"``, ``true``, ``[0.0, 0.0]``, ``inf``)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, float):
+        return "inf" if value == float("inf") else repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }" if value else "{}"
+    return str(value)
 
 
 class UndeclaredKey(LookupError):

@@ -4,6 +4,7 @@ the key and what is allowed."""
 from __future__ import annotations
 
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -128,3 +129,83 @@ def test_robot_config_errors(tmp_path, what, change, key, allowed):
         load_robot(path)
     message = str(err.value)
     assert re.match(rf"{re.escape(str(path))}: {re.escape(key)}: .*{re.escape(allowed)}", message), message
+
+
+# -------------------------------------------------------------------------- the declared keys (schema)
+
+SHIPPED_ROBOTS = [STATIC_CONFIG / "robot.toml", *sorted((STATIC_CONFIG.parent / "models").glob("*/robot.toml"))]
+SHIPPED_SCENARIOS = sorted((STATIC_CONFIG / "scenarios").glob("*.toml"))
+
+
+def test_every_key_of_the_shipped_files_is_declared():
+    from srwbc_viz.config import read_toml
+    from srwbc_viz.robot.keys import ROBOT_FILE
+    from srwbc_viz.scenario.keys import SCENARIO_FILE
+
+    assert SHIPPED_SCENARIOS
+    for path in SHIPPED_ROBOTS:
+        assert ROBOT_FILE.undeclared(read_toml(path)) == [], path
+    for path in SHIPPED_SCENARIOS:
+        assert SCENARIO_FILE.undeclared(read_toml(path)) == [], path
+    # (the check sees an undeclared key at any depth: in a table, a <pattern> table, an array of tables)
+    data = {"robot": {"nam": 1, "joint_limits": {"override": {"a*": {"lowr": 0}}}}, "platform": {}}
+    assert ROBOT_FILE.undeclared(data) == ["robot.nam", "robot.joint_limits.override.a*.lowr"]
+    events = {"event": [{"t": 1}, {"t": 2, "wrench": {"forse": 1}}]}
+    assert SCENARIO_FILE.undeclared(events) == ["event[2].wrench.forse"]
+
+
+def test_the_loader_cannot_read_a_key_its_schema_does_not_declare():
+    from srwbc_viz.robot.keys import ROBOT_FILE
+    from srwbc_viz.schema import Table, UndeclaredKey
+
+    robot = Table({"robot": {"speed": 1}}, Path("robot.toml"), "", ROBOT_FILE).table("robot")
+    with pytest.raises(UndeclaredKey, match=r"robot\.speed is read by the loader but not declared"):
+        robot.raw("speed")
+    with pytest.raises(UndeclaredKey, match=r"robot\.mimic: the loader.s default"):  # (not the declared one)
+        robot.string("mimic", "lock")
+    assert robot.string("mimic") == "follow"  # the declared default
+
+
+def test_every_declared_robot_key_is_read_with_its_declared_default(tmp_path):
+    """A file that writes every robot key with a plain default as that default loads as the file without them,
+    and the loaded values are the declared defaults (declaration and loader agree both ways)."""
+    from srwbc_viz.robot.keys import ROBOT_FILE
+    from srwbc_viz.schema import REQUIRED, Computed, toml_value
+
+    tables: dict[str, list[str]] = {}
+    written: list[str] = []
+    for key in ROBOT_FILE.keys.values():
+        if key.is_table or "<" in key.path or key.default is REQUIRED or isinstance(key.default, Computed):
+            continue
+        if key.path == "robot.base_pose":  # (refused with base = "urdf": a pose needs a fixed or planar base)
+            continue
+        tables.setdefault(key.parent, []).append(f"{key.name} = {toml_value(key.default)}")
+        written.append(key.path)
+    assert set(tables) == {"robot", "robot.armature", "robot.joint_limits", "robot.collision", "platform", "limits"}
+    text = re.sub(r"^(servo_position_gain|max_torque|max_velocity) = .*\n", "", ROBOT, flags=re.M)  # (given below)
+    for name in ("robot", "robot.armature", "platform", "limits"):
+        assert f"[{name}]\n" in text, name
+        text = text.replace(f"[{name}]\n", f"[{name}]\n" + "\n".join(tables.pop(name)) + "\n", 1)
+    for name, lines in tables.items():
+        text += f"\n[{name}]\n" + "\n".join(lines) + "\n"
+    data = tomllib.loads(text)
+    for path in written:
+        table = data
+        for part in path.split("."):
+            assert part in table, (path, text)
+            table = table[part]
+    (tmp_path / "shipped").mkdir()
+    with_defaults = load_robot(_robot_file(tmp_path, text))
+    shipped = load_robot(_robot_file(tmp_path / "shipped", ROBOT))
+    assert with_defaults.armature == shipped.armature and with_defaults.collision == shipped.collision
+    assert with_defaults.joint_limits == shipped.joint_limits
+    assert (
+        (with_defaults.max_torque, with_defaults.max_velocity)
+        == (5000.0, 25.0)
+        == (
+            ROBOT_FILE.keys["limits.max_torque"].default,
+            ROBOT_FILE.keys["limits.max_velocity"].default,
+        )
+    )
+    assert with_defaults.servo_position_gain == ROBOT_FILE.keys["platform.servo_position_gain"].default
+    assert (with_defaults.base, with_defaults.mimic) == ("urdf", "follow")

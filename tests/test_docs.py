@@ -147,3 +147,31 @@ def test_the_examples_page_shows_every_example(site):
     shown = _text((site / "examples.html").read_text())
     for path in sorted((REPO_ROOT / "examples").glob("*.py")):
         assert f"examples/{path.name}" in shown, path.name
+
+
+def test_the_configuration_reference_has_every_robot_and_scenario_key_with_its_default(site):
+    from srwbc_viz.robot.keys import ROBOT_FILE
+    from srwbc_viz.scenario.keys import SCENARIO_FILE
+
+    shown = _text((site / "configuration.html").read_text())
+    for heading in ("robot.toml", "Scenario files", "[robot]", "[platform]", "[limits]", "[scenario]", "[[event]]"):
+        assert f"{heading} ¶" in shown, heading
+    for schema in (ROBOT_FILE, SCENARIO_FILE):
+        for key in schema.keys.values():
+            if not key.parent:  # (a top-level table is a heading)
+                continue
+            row = f"{key.path} {key.type};"
+            assert row in shown, row
+            cell = "".join(shown[shown.index(row) : shown.index(row) + 400].split())
+            if not key.is_table:
+                assert "".join(key.default_text.split()) in cell, (key.path, key.default_text)
+            for choice in key.choices:
+                assert f'"{choice}"' in cell, (key.path, choice)
+            if key.unit:
+                assert f"[{''.join(key.unit.split())}]" in cell, (key.path, key.unit)
+
+
+def test_the_own_robot_page_links_the_generated_keys_instead_of_a_table(site):
+    page = (REPO_ROOT / "docs" / "own-robot.md").read_text()
+    assert "| key |" not in page
+    assert 'href="configuration.html#robot-file-keys"' in (site / "own-robot.html").read_text()

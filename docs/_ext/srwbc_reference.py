@@ -7,6 +7,8 @@ Directives (used from the Markdown pages as ```` ```{srwbc-cli} ```` fences):
   (``srwbc_viz.control.params.CONTROLLER_PARAMETERS``, ``TASK_PARAMETERS``), their defaults from
   ``ControllerParams`` and ``TaskSpec``, their meanings from those classes' docstrings, and each registered
   task kind's own keys (``Task.options``).
+- ``srwbc-file-keys robot`` / ``scenario``: the robot file's and the scenario file's keys from the schema their
+  loaders read them through (``srwbc_viz.robot.keys``, ``srwbc_viz.scenario.keys``; ``srwbc_viz.schema``).
 - ``srwbc-api``: every name of ``srwbc_viz.control.__all__`` through autodoc, grouped by the module that
   defines it; a name without a docstring is a build warning (an error under ``-W``).
 - ``srwbc-examples``: every ``examples/*.py`` of the repository with its module docstring and its code.
@@ -247,6 +249,47 @@ class ConfigDirective(SphinxDirective):
         return _parse(self, rst)
 
 
+class FileKeysDirective(SphinxDirective):
+    """The keys of a robot or scenario file, from the schema its loader reads them through
+    (``srwbc_viz.robot.keys.ROBOT_FILE``, ``srwbc_viz.scenario.keys.SCENARIO_FILE``): one table per top-level
+    table of the file, a row per declared key (its dotted path, type, default, allowed values, unit, meaning)."""
+
+    required_arguments = 1  # robot | scenario
+
+    def run(self):
+        module = importlib.import_module(f"srwbc_viz.{self.arguments[0]}.keys")
+        schema_module = importlib.import_module("srwbc_viz.schema")
+        for m in (module, schema_module):
+            self.env.note_dependency(m.__file__)
+        schema = module.ROBOT_FILE if self.arguments[0] == "robot" else module.SCENARIO_FILE
+        rst: list[str] = []
+        for top in schema.children(""):
+            brackets = ("[[", "]]") if top.type == "array of tables" else ("[", "]")
+            rst += _heading(f"{brackets[0]}{top.path}{brackets[1]}", "~")
+            rst += [_escape(top.meaning), ""]
+            rows = []
+            for key in schema.keys.values():
+                if key.path == top.path or not key.path.startswith(top.path + "."):
+                    continue
+                if key.is_table:
+                    takes = key.type + ("; required" if key.default is schema_module.REQUIRED else "; optional")
+                else:
+                    takes = f"{key.type}; default {_literal(key.default_text)}"
+                    if key.default is schema_module.REQUIRED:
+                        takes = f"{key.type}; required"
+                    elif isinstance(key.default, schema_module.Computed):
+                        takes = f"{key.type}; default: {_escape(key.default_text)}"
+                    allowed = ", ".join(_literal(f'"{c}"') for c in key.choices) or _escape(key.allowed)
+                    if allowed:
+                        takes += f"; allowed: {allowed}"
+                    if key.unit:
+                        takes += f"; [{_escape(key.unit)}]"
+                rows.append([_literal(key.path), takes, _escape(key.meaning)])
+            if rows:
+                rst += _table(["key", "type, default, allowed", "meaning"], rows, "30 30 40")
+        return _parse(self, rst)
+
+
 # -- the API --------------------------------------------------------------------------------------------------
 
 
@@ -371,6 +414,7 @@ def setup(app):
     app.connect("autodoc-process-docstring", _bars_are_math)
     app.add_directive("srwbc-cli", CliDirective)
     app.add_directive("srwbc-config", ConfigDirective)
+    app.add_directive("srwbc-file-keys", FileKeysDirective)
     app.add_directive("srwbc-api", ApiDirective)
     app.add_directive("srwbc-examples", ExamplesDirective)
     app.connect("missing-reference", _resolve_exported)

@@ -95,7 +95,7 @@ ROBOT_FILE = Schema(
             "robot.armature.<pattern>",
             "number",
             "Armature of the movable joints the fnmatch pattern matches (it must match one).",
-            Computed("default"),
+            Computed("robot.armature.default"),
             unit="kg m² or kg",
             allowed="≥ 0",
             check=non_negative,
