@@ -3,8 +3,9 @@
 The controller's parameters and task specs are validated by their own types (one validation, shared with
 the GUI and scripts); this module reads the TOML tables, rejects unknown keys, and reports any error as
 one :class:`~srwbc_viz.errors.ConfigError` that names the file, the key and what is allowed, before
-anything is built. URDF link and joint names are read with ElementTree, so frame names are checked here
-too, without Pinocchio.
+anything is built. The robot file's keys are declared once (:mod:`srwbc_viz.robot.keys`) and read through that
+declaration (:class:`srwbc_viz.schema.Table`). URDF link and joint names are read with ElementTree, so frame
+names are checked here too, without Pinocchio.
 
 Relative paths inside a TOML file are relative to the directory of that file.
 """
@@ -137,8 +138,8 @@ def _strings(table: Table, key: str) -> list[str]:
 
 
 def load_robot(path: str | Path = STATIC_CONFIG / "robot.toml") -> RobotConfig:
-    """Load and validate a robot TOML file (see ``static_config/robot.toml`` and ``docs/own-robot.md`` for the
-    keys)."""
+    """Load and validate a robot TOML file (its keys: :data:`srwbc_viz.robot.keys.ROBOT_FILE`, rendered in
+    ``docs/configuration.rst``; an example: ``static_config/robot.toml``)."""
     path = Path(path)
     top = Table(read_toml(path), path, "", ROBOT_FILE)  # (every key read is declared in robot/keys.py)
     robot = top.table("robot")
