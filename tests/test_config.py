@@ -182,7 +182,8 @@ def test_every_declared_robot_key_is_read_with_its_declared_default(tmp_path):
         tables.setdefault(key.parent, []).append(f"{key.name} = {toml_value(key.default)}")
         written.append(key.path)
     assert set(tables) == {"robot", "robot.armature", "robot.joint_limits", "robot.collision", "platform", "limits"}
-    text = re.sub(r"^(servo_position_gain|max_torque|max_velocity) = .*\n", "", ROBOT, flags=re.M)  # (given below)
+    given = "|".join(key.split(".")[-1] for key in written if key.startswith(("platform.", "limits.")))
+    text = re.sub(rf"^({given}) = .*\n", "", ROBOT, flags=re.M)  # (the shipped file's, written again below)
     for name in ("robot", "robot.armature", "platform", "limits"):
         assert f"[{name}]\n" in text, name
         text = text.replace(f"[{name}]\n", f"[{name}]\n" + "\n".join(tables.pop(name)) + "\n", 1)
@@ -208,4 +209,4 @@ def test_every_declared_robot_key_is_read_with_its_declared_default(tmp_path):
         )
     )
     assert with_defaults.servo_position_gain == ROBOT_FILE.keys["platform.servo_position_gain"].default
-    assert (with_defaults.base, with_defaults.mimic) == ("urdf", "follow")
+    assert (with_defaults.base, with_defaults.mimic, with_defaults.servo_force_feedforward) == ("urdf", "follow", False)

@@ -215,6 +215,13 @@ ROBOT_FILE = Schema(
             allowed="≥ 0",
             check=non_negative,
         ),
+        Key(
+            "platform.servo_force_feedforward",
+            "boolean",
+            "The servo's command also carries the admittance's force (v_cmd + τ_p/k_v) instead of building it up "
+            "from a velocity error; off: the paper's runs.",
+            False,
+        ),
         Key("limits", "table", "Divergence bounds: a run stops when one is exceeded.", {}),
         Key(
             "limits.max_torque",
