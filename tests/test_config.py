@@ -181,7 +181,15 @@ def test_every_declared_robot_key_is_read_with_its_declared_default(tmp_path):
             continue
         tables.setdefault(key.parent, []).append(f"{key.name} = {toml_value(key.default)}")
         written.append(key.path)
-    assert set(tables) == {"robot", "robot.armature", "robot.joint_limits", "robot.collision", "platform", "limits"}
+    assert set(tables) == {
+        "robot",
+        "robot.armature",
+        "robot.joint_limits",
+        "robot.collision",
+        "platform",
+        "limits",
+        "verify",
+    }
     given = "|".join(key.split(".")[-1] for key in written if key.startswith(("platform.", "limits.")))
     text = re.sub(rf"^({given}) = .*\n", "", ROBOT, flags=re.M)  # (the shipped file's, written again below)
     for name in ("robot", "robot.armature", "platform", "limits"):
@@ -210,3 +218,8 @@ def test_every_declared_robot_key_is_read_with_its_declared_default(tmp_path):
     )
     assert with_defaults.servo_position_gain == ROBOT_FILE.keys["platform.servo_position_gain"].default
     assert (with_defaults.base, with_defaults.mimic, with_defaults.servo_force_feedforward) == ("urdf", "follow", False)
+    # [verify] is read by verify's own settings: each declared default is the value it takes from the file
+    from srwbc_viz.verify.settings import read_settings
+
+    written_verify = read_settings(_robot_file(tmp_path, text)).values
+    assert {k: ROBOT_FILE.keys[f"verify.{k}"].default for k in written_verify} == written_verify

@@ -13,6 +13,7 @@ from srwbc_viz.robot.collision import FALLBACKS, MESH_MODES
 from srwbc_viz.robot.limits import SWITCHES
 from srwbc_viz.robot.urdf import BASES, MIMIC_MODES
 from srwbc_viz.schema import Computed, Key, Schema
+from srwbc_viz.verify.settings import DEFAULTS as VERIFY_DEFAULTS
 
 __all__ = ["DEFAULT_ARMATURE", "ROBOT_FILE"]
 
@@ -240,6 +241,23 @@ ROBOT_FILE = Schema(
             unit="rad/s or m/s",
             allowed="> 0",
             check=positive,
+        ),
+        Key(
+            "verify",
+            "table",
+            "Sizes and thresholds of `srwbc-viz verify` (docs/verify.md), each overriding the default derived for "
+            "the robot; read and checked by srwbc_viz/verify/settings.py (its report prints every choice).",
+            {},
+        ),
+        *(
+            Key(
+                f"verify.{name}",
+                "array of strings" if isinstance(default, list) else "number",
+                meaning,
+                default,
+                unit=unit,
+            )
+            for name, (default, unit, meaning) in VERIFY_DEFAULTS.items()
         ),
     ),
 )

@@ -3,6 +3,14 @@ end-effectors, chains and reach), :mod:`.settings` (sizes and thresholds, ``[ver
 :mod:`.plan` (the experiments as scenario files), :mod:`.execute` (the runs and the command), :mod:`.claims`
 (the claims from the logs), :mod:`.report` (report.md, claims.json)."""
 
-from srwbc_viz.verify.execute import verify
-
 __all__ = ["verify"]
+
+
+def __getattr__(name: str):
+    # verify is imported on first use, so that robot/keys.py can read .settings (the [verify] table's keys,
+    # declared in robot.toml's schema) without the runs' imports, which import config in turn
+    if name == "verify":
+        from srwbc_viz.verify.execute import verify
+
+        return verify
+    raise AttributeError(name)
