@@ -276,3 +276,98 @@ def test_in_mujoco_the_left_hand_sent_across_the_body_keeps_the_forearm_off_the_
             active = max(active, int(np.count_nonzero(report.row_weight > 0)))
     assert not engine.diverged
     assert active >= 1 and closest > 0.01, (active, closest)
+
+
+_INERTIAL = (
+    '<inertial><origin xyz="0.15 0 0"/><mass value="1"/>'
+    '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>'
+)
+MIMIC_URDF = (
+    '<robot name="mimic"><link name="base"/>'
+    + "".join(f'<link name="l{k}">{_INERTIAL}</link>' for k in (1, 2, 3))
+    + """
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+<limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>
+<limit lower="-3" upper="3" effort="10" velocity="2"/><mimic joint="j1" multiplier="-2" offset="0"/></joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>
+<limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+</robot>"""
+)
+
+
+def test_rows_are_the_distance_gradient_with_mimic_joints():
+    """With a mimic joint, Pinocchio's joint Jacobians have a column per joint (nvExtended > nv): the level folds
+    the mimic's column onto its master's q̇ coordinate × its multiplier. Its rows are the distance gradient over
+    the model's own coordinates (central differences; the mimic follows), and fit the rows' (dim, nv) arrays
+    (before, the kernel wrote nvExtended columns into them: out of bounds, a heap corruption on Talos and PR2)."""
+    model = pin.buildModelFromXML(MIMIC_URDF, mimic=True)
+    assert (model.nv, model.nvExtended) == (2, 3)
+    gm = pin.GeometryModel()
+    tip = gm.addGeometryObject(
+        pin.GeometryObject(
+            "tip",
+            model.getJointId("j3"),
+            model.getFrameId("l3"),
+            pin.SE3(np.eye(3), np.array([0.2, 0, 0])),
+            coal.Sphere(0.03),
+        )
+    )
+    q0 = np.array([0.4, 0.3])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    tip_at = data.oMf[model.getFrameId("l3")].act(np.array([0.2, 0.0, 0.0]))
+    side = np.cross([0.0, 0.0, 1.0], tip_at)  # the post beside the tip, where the joints move it
+    near_tip = tip_at + 0.15 * side / np.linalg.norm(side)
+    post = gm.addGeometryObject(pin.GeometryObject("post", 0, 0, pin.SE3(np.eye(3), near_tip), coal.Sphere(0.05)))
+    gm.addCollisionPair(pin.CollisionPair(tip, post))
+    task = SelfCollisionTask("self_collision", 10000.0, 600.0, 16.0, gm, distance=0.3, max_pairs=1)
+    task.minv_refresh = 0.0
+    posture = TaskSpec("posture", "posture", 150.0, 20.0, 10.0, impedance_only=True, options={"n_joints": 2})
+    ctrl = Controller(model, [task, posture])
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(5):
+        q = q0 + 0.05 * rng.standard_normal(2)
+        ctrl.dyn.update(q, np.zeros(2))
+        J = np.zeros((task.dim, 2))
+        task.jacobian(ctrl.dyn, J)
+        d = task.distances(q)
+        assert d[0] < task.distance
+        eps = 1e-6
+        grad = np.array(
+            [(task.distances(q + eps * e)[0] - task.distances(q - eps * e)[0]) / (2 * eps) for e in np.eye(2)]
+        )
+        assert np.abs(grad[0]) > 0.1  # the mimic chain moves the tip
+        rho = min((task.distance - d[0]) / task.distance, 1.0)
+        M = pin.crba(model, model.createData(), q)
+        M = np.triu(M) + np.triu(M, 1).T  # (with mimic joints Pinocchio's CRBA fills the upper triangle)
+        c = 1.0 / np.sqrt(grad @ np.linalg.solve(M, grad))
+        np.testing.assert_allclose(J[0], -c * rho * grad, atol=1e-6 * np.abs(c * grad).max())
+        checked += 1
+    assert checked == 5
+
+
+def test_the_mass_matrix_of_a_mimic_model_is_right_on_a_data_kept_between_calls():
+    """Pinocchio 4.1's CRBA in its default (LOCAL) convention accumulates a mimic model's off-diagonal terms
+    across calls on one data; ``mass_matrix`` (used by the self-collision level and the momentum observer, which
+    keep their data) gives Gᵀ M_ext G at every call, G the mimic map of the same robot without the mimic tag."""
+    from srwbc_viz.control.dynamics import mass_matrix
+    from srwbc_viz.sim.observer import MomentumObserver
+
+    model = pin.buildModelFromXML(MIMIC_URDF, mimic=True)
+    free = pin.buildModelFromXML(MIMIC_URDF.replace('<mimic joint="j1" multiplier="-2" offset="0"/>', ""))
+    G = np.array([[1.0, 0.0], [-2.0, 0.0], [0.0, 1.0]])
+    data = model.createData()
+    observer = MomentumObserver(model, 100.0, 0.001)
+    for q in ([0.4, 0.3], [0.2, 0.5], [0.1, 0.9], [-0.7, 0.2]):
+        q = np.array(q)
+        Me = pin.crba(free, free.createData(), G @ q)
+        expected = G.T @ (np.triu(Me) + np.triu(Me, 1).T) @ G
+        np.testing.assert_allclose(mass_matrix(model, data, q), expected, atol=1e-12)
+        np.testing.assert_allclose(observer._terms(q, np.zeros(2))[0], expected, atol=1e-12)
+    stale = model.createData()  # (the Pinocchio behaviour this guards against: LOCAL CRBA on a kept data)
+    pin.crba(model, stale, np.array([0.4, 0.3]))
+    M = pin.crba(model, stale, np.array([0.1, 0.9]))
+    fresh = pin.crba(model, model.createData(), np.array([0.1, 0.9]))
+    assert np.abs(np.triu(M) - np.triu(fresh)).max() > 1e-3

@@ -10,7 +10,17 @@ import pinocchio as pin
 from srwbc_viz.control import kernel
 from srwbc_viz.errors import InvalidTask
 
-__all__ = ["RobotDynamics", "link_frame"]
+__all__ = ["RobotDynamics", "link_frame", "mass_matrix"]
+
+_WORLD = (pin.Convention.WORLD,) if hasattr(pin, "Convention") else ()
+
+
+def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """M(q) [kg m², kg], symmetric, a new array, from Pinocchio's CRBA in the WORLD convention: in its default
+    (LOCAL) convention Pinocchio 4.1 accumulates the off-diagonal terms of mimic joints across calls on one
+    ``data`` (tests/test_task_self_collision.py shows it), so a ``data`` kept between calls needs WORLD."""
+    M = pin.crba(model, data, np.asarray(q, dtype=float), *_WORLD)
+    return np.triu(M) + np.triu(M, 1).T
 
 
 def link_frame(model: pin.Model, name: str) -> int:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from srwbc_viz.control.dynamics import mass_matrix
+
 __all__ = ["MomentumObserver"]
 
 
@@ -30,7 +32,7 @@ class MomentumObserver:
         self._rate = np.zeros(model.nv)
 
     def _terms(self, q, dq):
-        M = pin.crba(self.model, self.data, q)
+        M = mass_matrix(self.model, self.data, q)  # (not pin.crba's default convention: mimic joints)
         Cm = pin.computeCoriolisMatrix(self.model, self.data, q, dq)
         g = pin.computeGeneralizedGravity(self.model, self.data, q)
         return M, Cm, g

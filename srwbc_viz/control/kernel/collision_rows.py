@@ -58,12 +58,14 @@ def assign_rows(slot, due, d0, band, q0, q):
 
 
 @jit
-def collision_rows(Jw, support, first, second, slot, pa, pb, normal, d0, band, Minv, J, x, weight):
-    r"""The rows of the self-collision level from the WORLD joint Jacobians' columns ``Jw`` (6, n) (Pinocchio's
-    ``data.J``; column k moves the shapes whose ``support`` has k): ∂d/∂q = nᵀ (J_b(p_b) − J_a(p_a)) with
-    J_x(p) = J_lin − [p]× J_ang, c = 1/sqrt(∂d/∂q M⁻¹ ∂d/∂qᵀ) (``Minv``: its upper triangle is read),
-    J = −c ρ ∂d/∂q, x = c X(δ)."""
-    n = Jw.shape[1]
+def collision_rows(Jw, support, column_v, first, second, slot, pa, pb, normal, d0, band, Minv, J, x, weight):
+    r"""The rows of the self-collision level from the WORLD joint Jacobians' columns ``Jw`` (6, nₑ) (Pinocchio's
+    ``data.J``, a column per joint including mimic joints, whose columns carry their multipliers; column e moves
+    the shapes whose ``support`` has e and adds to q̇ coordinate ``column_v[e]``): ∂d/∂q = nᵀ (J_b(p_b) − J_a(p_a))
+    with J_x(p) = J_lin − [p]× J_ang, c = 1/sqrt(∂d/∂q M⁻¹ ∂d/∂qᵀ) (``Minv``: its upper triangle is read),
+    J = −c ρ ∂d/∂q, x = c X(δ); J is (rows, n)."""
+    n = J.shape[1]
+    ne = Jw.shape[1]
     grad = np.zeros(n)
     for k in range(slot.shape[0]):
         J[k, :] = 0.0
@@ -80,11 +82,11 @@ def collision_rows(Jw, support, first, second, slot, pa, pb, normal, d0, band, M
             sign = -1.0 if side == 0 else 1.0
             # n × p: (n × p)ᵀ J_ang = nᵀ [p]× J_ang
             cx, cy, cz = ny * pt[2] - nz * pt[1], nz * pt[0] - nx * pt[2], nx * pt[1] - ny * pt[0]
-            for col in range(n):
+            for col in range(ne):
                 if support[g, col]:
                     lin = nx * Jw[0, col] + ny * Jw[1, col] + nz * Jw[2, col]
                     ang = cx * Jw[3, col] + cy * Jw[4, col] + cz * Jw[5, col]
-                    grad[col] += sign * (lin - ang)
+                    grad[column_v[col]] += sign * (lin - ang)
         mass = 0.0
         for i in range(n):
             if grad[i] != 0.0:

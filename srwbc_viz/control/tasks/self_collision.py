@@ -43,6 +43,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
+from srwbc_viz.control.dynamics import mass_matrix
 from srwbc_viz.control.kernel.collision_rows import assign_rows, collision_rows, due_pairs
 from srwbc_viz.control.params import number
 from srwbc_viz.control.tasks.base import Task
@@ -302,11 +303,22 @@ class SelfCollisionTask(Task):
             self.band[[p for p, name in enumerate(self.names) if frozenset(name.split(" - ")) == links]] = value
         # a pair is measured each step below its band plus the search margin (search_radius − distance)
         self.radius = self.band + (self.search_radius - self.distance)
-        self.support = np.zeros((len(objs), n), dtype=np.bool_)  # joints (q̇ columns) that move each shape
+        # Pinocchio's data.J has a column per joint of the model *with* its mimic joints (nvExtended columns; a
+        # mimic's column already carries its multiplier): column e adds to q̇ coordinate column_v[e]'s gradient
+        ne = int(getattr(model, "nvExtended", n))
+        self.column_v = np.arange(ne, dtype=np.int64)
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            e0 = getattr(joint, "idx_vExtended", joint.idx_v)
+            for k in range(getattr(joint, "nvExtended", joint.nv)):
+                self.column_v[e0 + k] = joint.idx_v + k
+        self.support = np.zeros((len(objs), ne), dtype=np.bool_)  # data.J's columns that move each shape
         for g, obj in enumerate(objs):
             for j in model.supports[obj.parentJoint]:
                 if j > 0:
-                    self.support[g, model.joints[j].idx_v] = True
+                    joint = model.joints[j]
+                    e0 = getattr(joint, "idx_vExtended", joint.idx_v)
+                    self.support[g, e0 : e0 + getattr(joint, "nvExtended", joint.nv)] = True
         self._mimic = any("Mimic" in model.joints[j].shortname() for j in range(1, model.njoints))
         self._Jw = self.data.J  # a view of Pinocchio's joint Jacobians' columns (WORLD), filled in place
         self.W = np.zeros((self.npairs, n))
@@ -331,7 +343,9 @@ class SelfCollisionTask(Task):
         for j in reversed(chain):
             joint = model.joints[j]
             prismatic = joint.shortname().startswith("JointModelP")
-            out[joint.idx_v] = 1.0 if prismatic else length
+            # (a mimic joint moves g with its master's q̇ × its scaling: its bound adds to the master's)
+            scaling = abs(float(joint.extract().scaling)) if "Mimic" in joint.shortname() else 1.0
+            out[joint.idx_v] = out.get(joint.idx_v, 0.0) + scaling * (1.0 if prismatic else length)
             length += float(np.linalg.norm(model.jointPlacements[j].translation))
             if prismatic:
                 lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
@@ -376,8 +390,8 @@ class SelfCollisionTask(Task):
                 st.q_minv = q.copy()
             Minv = st.Minv
             collision_rows(
-                self._Jw, self.support, self.first, self.second, st.slot, st.pa, st.pb, st.normal, st.d0, self.band,
-                Minv, st.J, st.x, st.weight,
+                self._Jw, self.support, self.column_v, self.first, self.second, st.slot, st.pa,
+                st.pb, st.normal, st.d0, self.band, Minv, st.J, st.x, st.weight,
             )  # fmt: skip
         else:
             st.J.fill(0.0)
@@ -393,12 +407,12 @@ class SelfCollisionTask(Task):
         return st
 
     def _minv(self, q: np.ndarray) -> np.ndarray:
-        """M(q)⁻¹ (Pinocchio's; from its CRBA where its M⁻¹ algorithm does not take the model's mimic joints)."""
+        """M(q)⁻¹ (Pinocchio's; from its CRBA where its M⁻¹ algorithm does not take the model's mimic joints:
+        :func:`~srwbc_viz.control.dynamics.mass_matrix`, whose convention keeps a mimic model's M right)."""
         model, data = self.model, self.data
         if not self._mimic:
             return pin.computeMinverse(model, data, q).copy()
-        M = pin.crba(model, data, q)
-        return np.linalg.inv(np.triu(M) + np.triu(M, 1).T)
+        return np.linalg.inv(mass_matrix(model, data, q))
 
     def follow(self, dyn, source) -> None:
         """Evaluate at ``dyn`` from a copy of the state of ``source`` (the controller's step): its pairs' last
