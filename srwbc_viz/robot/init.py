@@ -441,8 +441,8 @@ def _write_controller(
     path: Path, specs, name: str, reflected: dict[str, float], torque_joints: list[str] | None = None
 ) -> None:
     lines = [
-        f"# {name}: the hierarchy `srwbc-viz init` chose, highest priority first (docs/architecture.md, README",
-        '# "Your own robot"). max_reflected_inertia: each level\'s largest reflected mass [kg] or inertia',
+        f"# {name}: the hierarchy `srwbc-viz init` chose, highest priority first (docs/architecture.md,",
+        "# docs/own-robot.md). max_reflected_inertia: each level's largest reflected mass [kg] or inertia",
         "# [kg m²] at home is given in the comment; the limit leaves room so that no task starts truncated.",
         "",
         "[controller]",

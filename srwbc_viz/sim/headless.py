@@ -1,6 +1,6 @@
 """Headless runs: a scenario as fast as the machine goes, with a log and metrics.
 
-``log.npz`` keys (see README): ``t`` (T), ``q`` (T×n), ``dq``, ``tau`` (T×n), ``task_names`` (r),
+``log.npz`` keys (see docs/runs.md): ``t`` (T), ``q`` (T×n), ``dq``, ``tau`` (T×n), ``task_names`` (r),
 ``joint_names`` (n), ``tau_rate`` (T, ‖dτ/dt‖ of the upper body), ``tau_ext`` (T×n), and per level
 i = 1..r: ``err_i`` (T×mᵢ task error x̃ᵢ), ``act_i`` (activations, descending σ, 0 beyond the rank),
 ``sigma_i``, ``fext_i`` (external force collocated to task i), ``delta_i`` (T, effective threshold δᵢ),

@@ -15,7 +15,7 @@ reruns it as it is) and what its claims need to know; what cannot be built is sk
   target pressed ``table_depth`` below the top.
 
 On the paper's own robot (its ``static_config/robot.toml``) at full duration, the shipped ``sim1`` (three modes)
-and ``sim2`` run too ("paper"): the README's Section V numbers, reproduced (:func:`.claims.paper_claims`).
+and ``sim2`` run too ("paper"): docs/paper.md's Section V numbers, reproduced (:func:`.claims.paper_claims`).
 """
 
 from __future__ import annotations

@@ -33,7 +33,7 @@ def exposure_warning(host: str, port: int) -> str:
         return ""
     return (
         f"served on {host}:{port}: anyone who can reach this port can watch and drive the simulation "
-        "(viser has no access control; see the README, 'Sharing a simulation')"
+        "(viser has no access control; see docs/sharing.md)"
     )
 
 
