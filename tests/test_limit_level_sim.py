@@ -181,8 +181,10 @@ def saturation_runs(folder: Path, robot: Path, controller_text: str, link: str, 
     robot_free = folder / "robot_free.toml"
     text = robot.read_text().replace("../models/", str(STATIC_CONFIG.parent / "models") + "/")
     if feedforward is not None:
-        assert "servo_force_feedforward = false" in text
-        text = text.replace("servo_force_feedforward = false", f"servo_force_feedforward = {str(feedforward).lower()}")
+        # (the shipped robot.toml leaves the key at its default, false, so that recordings made before, which
+        # carry its digest, still replay: tests/test_quantities.py's format-1 tests)
+        assert "servo_force_feedforward" not in text and "\n[platform]\n" in text
+        text = text.replace("\n[platform]\n", f"\n[platform]\nservo_force_feedforward = {str(feedforward).lower()}\n")
         robot = folder / "robot_limited.toml"
         robot.write_text(text)
     if "[robot.joint_limits]\n" in text:  # (init writes the table with its switches)
