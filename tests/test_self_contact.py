@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from test_limit_level_sim import without_self_collision
+from test_limit_level_sim import scenario_file, without_self_collision
 
 from srwbc_viz.config import STATIC_CONFIG
 from srwbc_viz.robot.model import RobotModel
@@ -22,15 +22,6 @@ from srwbc_viz.sim.engine import Engine
 #: and 2 (issue 22's (0.1, 0, 0.25) m, tests/test_limit_level_sim.py, ends with no contact at all: the joint-limit
 #: level holds the arm before the hand reaches the base; lower, (0.1, 0, 0.1) m, the hand also meets the floor).
 PANDA_TARGET = (-0.1, 0.0, 0.3)
-
-
-def _scenario(folder: Path, robot: Path, controller: Path, body: str, duration: float) -> Path:
-    path = folder / f"self_contact_{abs(hash((str(controller), body))) % 10**8}.toml"
-    path.write_text(
-        f'[scenario]\nname = "self_contact"\ndescription = "issue 22"\nduration = {duration}\n'
-        f'robot = "{robot}"\ncontroller = "{controller}"\n\n{body}'
-    )
-    return path
 
 
 def _run(path: Path, steps: int):
@@ -84,7 +75,7 @@ def test_panda_without_the_self_collision_level_touches_itself_unsensed_and_stay
     controller.write_text(without_self_collision((panda / "controller.toml").read_text()))
     assert 'kind = "self_collision"' not in controller.read_text()
     body = f'[[reference.target]]\nt = 1.5\ntask = "panda_hand_tcp_position"\nposition = {list(PANDA_TARGET)}\n'
-    _engine, rows = _run(_scenario(tmp_path, panda / "robot.toml", controller, body, 3.0), 3000)
+    _engine, rows = _run(scenario_file(tmp_path, panda / "robot.toml", controller, body, 3.0), 3000)
     nself, nworld, sensed, fmax, cancel, work, depth = rows.T
     touching = nself > 0
     print(
@@ -120,7 +111,7 @@ def _hands_run(tmp_path: Path, robot, controller: Path, steps: int = 2500):
     probe = SelfCollisionTask("probe", 1.0, 1.0, geometry=pinocchio_geometry(robot))
     probe.bind(robot.pin_model, {})
     hands = [p for p, name in enumerate(probe.names) if "left_arm_7" in name and "right_arm_7" in name]
-    path = _scenario(tmp_path, STATIC_CONFIG / "robot.toml", controller, _hands_midpoint_body(robot), steps / 1000)
+    path = scenario_file(tmp_path, STATIC_CONFIG / "robot.toml", controller, _hands_midpoint_body(robot), steps / 1000)
     engine = Engine(load_scenario(path))
     rows, closest = [], np.inf
     for k in range(steps):
